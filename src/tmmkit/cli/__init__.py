@@ -1,0 +1,1 @@
+"""The ``tmmkit`` command line tool (one sub-command group per capability)."""

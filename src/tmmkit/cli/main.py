@@ -1,0 +1,71 @@
+"""Entry point of the ``tmmkit`` command.
+
+Registers one sub-command group per capability and turns every :class:`TmmkitError` into a
+one-line message on stderr with a non-zero exit code (2 bad input, 3 numerical trouble) — never a
+traceback.
+"""
+
+from __future__ import annotations
+
+import sys
+from importlib.metadata import version
+
+import click
+
+from tmmkit.cli import demo, robust
+from tmmkit.errors import InputError, NumericalError, TmmkitError
+
+
+@click.group(
+    context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100},
+    epilog="Example: tmmkit demo",
+)
+@click.version_option(version("tmmkit"), prog_name="tmmkit")
+def cli() -> None:
+    """Integrated Terrestrial Mobile Mapping: robust estimation, motion models and filters,
+    photogrammetry, survey simulation."""
+
+
+cli.add_command(robust.robust)
+cli.add_command(demo.demo)
+
+
+def error_exit_code(exc: BaseException) -> int:
+    if isinstance(exc, InputError):
+        return 2
+    if isinstance(exc, NumericalError):
+        return 3
+    return 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the CLI and return its exit code (the console script and the tests call this)."""
+    try:
+        rv = cli.main(args=argv, prog_name="tmmkit", standalone_mode=False)
+    except click.exceptions.Exit as e:
+        return int(e.exit_code or 0)
+    except click.exceptions.Abort:
+        click.echo("aborted", err=True)
+        return 130
+    except click.ClickException as e:
+        e.show()
+        return e.exit_code
+    except TmmkitError as e:
+        click.echo(f"error: {e}", err=True)
+        return error_exit_code(e)
+    except FileNotFoundError as e:
+        click.echo(f"error: file not found: {e.filename}", err=True)
+        return 2
+    except (PermissionError, IsADirectoryError, NotADirectoryError) as e:
+        click.echo(f"error: cannot use {e.filename}: {e.strerror}", err=True)
+        return 2
+    return int(rv) if isinstance(rv, int) else 0
+
+
+def console() -> None:
+    """Console-script wrapper."""
+    sys.exit(main())
+
+
+if __name__ == "__main__":
+    console()

@@ -1,0 +1,302 @@
+"""``tmmkit robust``: robust regression and network adjustment from CSV files."""
+
+from __future__ import annotations
+
+import inspect
+from dataclasses import dataclass
+from typing import Any
+
+import click
+import numpy as np
+
+from tmmkit.errors import InputError
+from tmmkit.io.atomic import atomic_path, write_json
+from tmmkit.io.tables import read_table
+from tmmkit.report.robust_tables import print_comparison, print_result
+from tmmkit.robust import METHODS, RobustResult, method_function
+
+
+@dataclass
+class Problem:
+    """A linear model read from files: design A (with the intercept column if any), y, names."""
+
+    A: np.ndarray
+    y: np.ndarray
+    names: list[str]
+    weights: np.ndarray | None
+    source: str
+
+
+def load_problem(
+    data: str | None,
+    design: str | None,
+    obs: str | None,
+    sigma: str | None,
+    response: str | None,
+    intercept: bool,
+) -> Problem:
+    """Read DATA.csv (regression) or --design/--obs[/--sigma] (network) into a :class:`Problem`."""
+    if data is not None and (design or obs):
+        raise InputError("give either DATA.csv or --design/--obs, not both")
+    if data is None:
+        if not (design and obs):
+            raise InputError("give DATA.csv, or both --design A.csv and --obs y.csv")
+        tA = read_table(design)
+        ty = read_table(obs)
+        if ty.data.shape[1] != 1:
+            raise InputError(
+                f"{obs}: expected one column of observations, found {ty.data.shape[1]}"
+            )
+        if ty.data.shape[0] != tA.data.shape[0]:
+            raise InputError(
+                f"{design} has {tA.data.shape[0]} rows but {obs} has {ty.data.shape[0]} observations"
+            )
+        w = None
+        if sigma:
+            ts = read_table(sigma)
+            s = ts.data[:, 0]
+            if ts.data.shape != ty.data.shape:
+                raise InputError(f"{sigma}: expected {ty.data.shape[0]} sigmas in one column")
+            if np.any(s <= 0):
+                line = int(np.flatnonzero(s <= 0)[0]) + 1 + int(ts.header)
+                raise InputError(f"{sigma}, line {line}: a sigma must be positive")
+            w = 1.0 / s**2
+        names = tA.columns if tA.header else [f"x{j + 1}" for j in range(tA.data.shape[1])]
+        return Problem(tA.data, ty.data[:, 0], names, w, f"{design} + {obs}")
+    t = read_table(data)
+    if t.data.shape[1] < 2 and intercept is False:
+        raise InputError(f"{data}: needs at least one explanatory column and the response")
+    if response is None:
+        j = t.data.shape[1] - 1
+    else:
+        if response not in t.columns:
+            raise InputError(
+                f"{data}: no column {response!r}; the columns are {', '.join(t.columns)}"
+            )
+        j = t.columns.index(response)
+    y = t.data[:, j]
+    X = np.delete(t.data, j, axis=1)
+    names = [c for k, c in enumerate(t.columns) if k != j]
+    if intercept:
+        X = np.column_stack([np.ones(len(y)), X])
+        names = ["(Intercept)", *names]
+    return Problem(X, y, names, None, str(data))
+
+
+def parse_value(text: str) -> Any:
+    """'2' -> 2, '1.5' -> 1.5, '1.7,3.4,8.5' -> (1.7, 3.4, 8.5), 'true' -> True, else the text."""
+    low = text.strip().lower()
+    if low in ("true", "false"):
+        return low == "true"
+    if "," in text:
+        return tuple(parse_value(p) for p in text.split(","))
+    for conv in (int, float):
+        try:
+            return conv(text)
+        except ValueError:
+            pass
+    return text
+
+
+def method_options(method: str, given: dict[str, Any]) -> dict[str, Any]:
+    """Keep the options the method accepts; an option it does not take is an error."""
+    func = method_function(method)
+    params = inspect.signature(func).parameters
+    accepts_kwargs = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+    out = {}
+    for key, value in given.items():
+        if value is None:
+            continue
+        if key not in params and not accepts_kwargs:
+            valid = ", ".join(k for k in params if k not in ("A", "y", "weights"))
+            raise InputError(f"method {method!r} has no option {key!r} (its options: {valid})")
+        out[key] = value
+    return out
+
+
+def run_method(problem: Problem, method: str, options: dict[str, Any]) -> RobustResult:
+    func = method_function(method)
+    return func(problem.A, problem.y, weights=problem.weights, **method_options(method, options))
+
+
+def collect_options(
+    tuning: str | None, h: str | None, scale: str | None, seed: int | None, option: tuple[str, ...]
+) -> dict[str, Any]:
+    opts: dict[str, Any] = {}
+    if tuning is not None:
+        opts["tuning"] = parse_value(tuning)
+    if h is not None:
+        opts["h"] = parse_value(h)
+    if scale is not None:
+        opts["scale"] = scale
+    if seed is not None:
+        opts["seed"] = seed
+    for item in option:
+        if "=" not in item:
+            raise InputError(f"--option expects NAME=VALUE, got {item!r}")
+        k, v = item.split("=", 1)
+        opts[k.strip().replace("-", "_")] = parse_value(v)
+    return opts
+
+
+def data_options(f):
+    """The options shared by every command that reads a linear model."""
+    decorators = [
+        click.argument("data", required=False, type=click.Path(dir_okay=False)),
+        click.option(
+            "--design", type=click.Path(dir_okay=False), help="Design matrix A.csv (network)."
+        ),
+        click.option(
+            "--obs", type=click.Path(dir_okay=False), help="Observations y.csv (network)."
+        ),
+        click.option(
+            "--sigma", type=click.Path(dir_okay=False), help="A priori sigmas s.csv (network)."
+        ),
+        click.option("--response", help="Name of the response column (default: the last)."),
+        click.option("--no-intercept", is_flag=True, help="Do not add an intercept column."),
+    ]
+    for d in reversed(decorators):
+        f = d(f)
+    return f
+
+
+def estimator_options(f):
+    decorators = [
+        click.option(
+            "--tuning", help="Tuning constant(s): k (huber, mallows), a,b,c (hampel), c (s, mm)."
+        ),
+        click.option(
+            "--h", "h", help="LMS/LTS/Forward Search: observations kept (count or fraction)."
+        ),
+        click.option(
+            "--scale",
+            type=click.Choice(["mad", "mad0"]),
+            help="M-estimators' scale: MAD about the median (eq 3) or about zero (MASS::rlm).",
+        ),
+        click.option("--seed", type=int, help="Seed of the random subsets."),
+        click.option(
+            "--option",
+            "option",
+            multiple=True,
+            metavar="NAME=VALUE",
+            help="Any other option of the method (repeatable).",
+        ),
+    ]
+    for d in reversed(decorators):
+        f = d(f)
+    return f
+
+
+@click.group()
+def robust() -> None:
+    """Robust estimation and outlier detection on a regression or a geodetic network."""
+
+
+@robust.command(
+    epilog="Examples:\n\n\b\n  tmmkit robust fit stackloss.csv --method lts --json out.json\n"
+    "  tmmkit robust fit --design A.csv --obs y.csv --method huber --tuning 2\n"
+)
+@data_options
+@click.option(
+    "--method",
+    "-m",
+    default="lts",
+    show_default=True,
+    type=click.Choice(list(METHODS)),
+    help="Estimator.",
+)
+@estimator_options
+@click.option(
+    "--json", "json_out", type=click.Path(dir_okay=False), help="Write the result as JSON."
+)
+def fit(
+    data,
+    design,
+    obs,
+    sigma,
+    response,
+    no_intercept,
+    method,
+    tuning,
+    h,
+    scale,
+    seed,
+    option,
+    json_out,
+):
+    """Fit a linear model robustly and list the outliers.
+
+    DATA.csv has a header; the last column is the response unless --response says otherwise; an
+    intercept is added unless --no-intercept. For a network give --design/--obs (no intercept).
+    """
+    problem = load_problem(
+        data, design, obs, sigma, response, intercept=not no_intercept and data is not None
+    )
+    result = run_method(problem, method, collect_options(tuning, h, scale, seed, option))
+    print_result(result, problem.names, problem.source)
+    if json_out:
+        out = result.to_dict()
+        out["param_names"] = problem.names
+        write_json(json_out, out)
+
+
+@robust.command(epilog="Example:\n\n\b\n  tmmkit robust compare stackloss.csv --seed 1\n")
+@data_options
+@click.option(
+    "--methods", default=",".join(METHODS), show_default=True, help="Comma-separated methods."
+)
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the random subsets.")
+@click.option(
+    "--json", "json_out", type=click.Path(dir_okay=False), help="Write all results as JSON."
+)
+def compare(data, design, obs, sigma, response, no_intercept, methods, seed, json_out):
+    """Run several methods on one dataset and print them side by side."""
+    problem = load_problem(
+        data, design, obs, sigma, response, intercept=not no_intercept and data is not None
+    )
+    names = [m.strip() for m in methods.split(",") if m.strip()]
+    results = {}
+    for m in names:
+        opts = {"seed": seed} if "seed" in inspect.signature(method_function(m)).parameters else {}
+        results[m] = run_method(problem, m, opts)
+    print_comparison(results, problem.names, problem.source)
+    if json_out:
+        write_json(
+            json_out,
+            {"param_names": problem.names, "results": {m: r.to_dict() for m, r in results.items()}},
+        )
+
+
+@robust.command(
+    "forward-search",
+    epilog="Example:\n\n\b\n  tmmkit robust forward-search wool.csv --plot wool_fs.png\n",
+)
+@data_options
+@estimator_options
+@click.option(
+    "--plot",
+    type=click.Path(dir_okay=False),
+    help="Draw the monitoring curve with its envelopes (PNG).",
+)
+@click.option(
+    "--json", "json_out", type=click.Path(dir_okay=False), help="Write the result as JSON."
+)
+def forward_search_cmd(
+    data, design, obs, sigma, response, no_intercept, tuning, h, scale, seed, option, plot, json_out
+):
+    """Forward Search: monitoring of the minimum deletion residual, signal and outliers."""
+    from tmmkit.robust.forward_search import plot_monitoring
+
+    problem = load_problem(
+        data, design, obs, sigma, response, intercept=not no_intercept and data is not None
+    )
+    result = run_method(problem, "forward-search", collect_options(tuning, h, scale, seed, option))
+    print_result(result, problem.names, problem.source)
+    if plot:
+        with atomic_path(plot) as tmp:
+            plot_monitoring(result, tmp)
+        click.echo(f"monitoring plot written to {plot}")
+    if json_out:
+        out = result.to_dict()
+        out["param_names"] = problem.names
+        write_json(json_out, out)

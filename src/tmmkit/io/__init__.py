@@ -1,0 +1,1 @@
+"""Readers and writers (tables, JSON, atomic output)."""

@@ -1,0 +1,90 @@
+"""Numeric CSV tables with a clear error for every bad cell (file, line, column, value)."""
+
+from __future__ import annotations
+
+import csv
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from tmmkit.errors import InputError
+
+
+@dataclass
+class Table:
+    """A numeric table read from a file: ``columns`` names and ``data`` (rows x columns)."""
+
+    path: Path
+    columns: list[str]
+    data: np.ndarray
+    header: bool
+
+    def column(self, name: str) -> np.ndarray:
+        try:
+            return self.data[:, self.columns.index(name)]
+        except ValueError:
+            raise InputError(
+                f"{self.path}: no column {name!r}; the columns are {', '.join(self.columns)}"
+            ) from None
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def read_table(path: str | os.PathLike[str], *, header: bool | None = None) -> Table:
+    """Read a comma-separated numeric table.
+
+    ``header=None`` detects a header row (a first row with a non-numeric cell). Every row must
+    have as many cells as the first; every cell must be a finite number. Errors name the file,
+    the 1-based line and the column.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"{p}: no such file")
+    try:
+        text = p.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise InputError(f"{p}: not a text file ({e.reason} at byte {e.start})") from None
+    rows = [
+        (i + 1, r) for i, r in enumerate(csv.reader(text.splitlines())) if any(c.strip() for c in r)
+    ]
+    if not rows:
+        raise InputError(f"{p}: the file is empty")
+    first = [c.strip() for c in rows[0][1]]
+    if header is None:
+        header = not all(_is_number(c) for c in first)
+    if header:
+        columns = [c.strip().strip('"') for c in first]
+        body = rows[1:]
+    else:
+        columns = [f"x{j + 1}" for j in range(len(first))]
+        body = rows
+    if not body:
+        raise InputError(f"{p}: no data rows after the header")
+    ncol = len(columns)
+    data = np.empty((len(body), ncol))
+    for k, (line, cells) in enumerate(body):
+        if len(cells) != ncol:
+            raise InputError(
+                f"{p}, line {line}: {len(cells)} values, expected {ncol} ({', '.join(columns)})"
+            )
+        for j, cell in enumerate(cells):
+            try:
+                v = float(cell)
+            except ValueError:
+                raise InputError(
+                    f"{p}, line {line}, column {columns[j]!r}: {cell.strip()!r} is not a number"
+                ) from None
+            if not np.isfinite(v):
+                raise InputError(
+                    f"{p}, line {line}, column {columns[j]!r}: {cell.strip()!r} is not finite"
+                )
+            data[k, j] = v
+    return Table(path=p, columns=columns, data=data, header=header)

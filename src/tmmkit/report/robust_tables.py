@@ -1,0 +1,115 @@
+"""Terminal tables of robust fits (rich)."""
+
+from __future__ import annotations
+
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+from tmmkit.robust.result import RobustResult
+
+MAX_ROWS = 40
+"""Per-observation tables longer than this show only the outliers and the largest residuals."""
+
+
+def _console() -> Console:
+    return Console(highlight=False, soft_wrap=False)
+
+
+def _fmt(v: float, digits: int = 6) -> str:
+    if v is None or not np.isfinite(v):
+        return "-"
+    return f"{v:.{digits}g}"
+
+
+def print_result(
+    result: RobustResult, names: list[str], source: str, console: Console | None = None
+) -> None:
+    """Parameters, scale, outliers with their weights; for ``ls`` the reliability per observation."""
+    con = console or _console()
+    ex = result.extras
+    title = f"{result.method} on {source}: m = {result.residuals.size}, n = {result.params.size}"
+    t = Table(title=title, title_justify="left")
+    t.add_column("parameter")
+    t.add_column("estimate", justify="right")
+    std = ex.get("std_params")
+    if std is not None:
+        t.add_column("std", justify="right")
+    for j, name in enumerate(names):
+        row = [name, _fmt(result.params[j], 8)]
+        if std is not None:
+            row.append(_fmt(float(np.asarray(std)[j]), 3))
+        t.add_row(*row)
+    con.print(t)
+    facts = [f"scale = {_fmt(result.scale)}", f"iterations = {result.iterations}"]
+    if not result.converged:
+        facts.append("[bold red]NOT CONVERGED[/]")
+    for key in ("h", "objective", "n_trials", "signal_m", "stop_m", "dispersion"):
+        if key in ex and ex[key] is not None:
+            val = ex[key]
+            facts.append(f"{key} = {_fmt(float(val)) if isinstance(val, float) else val}")
+    con.print(", ".join(facts))
+    m = result.residuals.size
+    if result.method == "ls":
+        _print_reliability(result, con)
+    out = result.outlier_indices
+    if out.size == 0:
+        con.print("outliers: none")
+        return
+    o = Table(title=f"outliers: {out.size} of {m} (0-based index)", title_justify="left")
+    for col in ("index", "residual", "weight"):
+        o.add_column(col, justify="right")
+    for i in out[:MAX_ROWS]:
+        o.add_row(str(i), _fmt(result.residuals[i]), _fmt(result.weights[i], 3))
+    con.print(o)
+    if out.size > MAX_ROWS:
+        con.print(f"... and {out.size - MAX_ROWS} more (use --json for all)")
+
+
+def _print_reliability(result: RobustResult, con: Console) -> None:
+    ex = result.extras
+    r, w, mdb = ex["redundancy_numbers"], ex["w"], ex["mdb"]
+    m = r.size
+    rows = np.arange(m)
+    if m > MAX_ROWS:
+        rows = np.sort(np.argsort(-np.abs(w))[:MAX_ROWS])
+    t = Table(
+        title=f"reliability: f = {ex['redundancy']}, {ex['test']} critical |w| = {ex['w_critical']:.3f}, "
+        f"delta0 = {ex['delta0']:.3f}",
+        title_justify="left",
+    )
+    for col in ("obs", "residual", "r_i", "w", "MDB", "rejected"):
+        t.add_column(col, justify="right")
+    order = {int(i): k + 1 for k, i in enumerate(ex["rejection_order"])}
+    for i in rows:
+        t.add_row(
+            str(i),
+            _fmt(result.residuals[i]),
+            f"{r[i]:.3f}",
+            f"{w[i]:.2f}",
+            _fmt(mdb[i], 4),
+            f"#{order[i]}" if i in order else "",
+        )
+    con.print(t)
+
+
+def print_comparison(
+    results: dict[str, RobustResult], names: list[str], source: str, console: Console | None = None
+) -> None:
+    """One table: methods as columns; parameters, scale and outliers as rows."""
+    con = console or _console()
+    t = Table(title=f"robust comparison on {source}", title_justify="left")
+    t.add_column("")
+    for m in results:
+        t.add_column(m, justify="right")
+    for j, name in enumerate(names):
+        t.add_row(name, *[_fmt(r.params[j], 6) for r in results.values()])
+    t.add_row("scale", *[_fmt(r.scale, 4) for r in results.values()])
+    t.add_row("# outliers", *[str(r.outliers.sum()) for r in results.values()])
+    t.add_row("outliers", *[_short(r.outlier_indices) for r in results.values()])
+    con.print(t)
+
+
+def _short(idx: np.ndarray, limit: int = 12) -> str:
+    s = " ".join(str(i) for i in idx[:limit])
+    return s + (" ..." if idx.size > limit else "") if idx.size else "-"

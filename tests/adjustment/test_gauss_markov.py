@@ -1,0 +1,108 @@
+"""Gauss-Markov least squares and reliability, against closed forms and numpy/scipy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from tmmkit.adjustment import delta0, least_squares, mdb, w_test_critical
+from tmmkit.adjustment.gauss_markov import data_snooping
+from tmmkit.data import levelling_network
+from tmmkit.errors import InputError, SingularMatrixError
+
+
+def test_delta0_classic_value():
+    # Baarda's B-method: alpha = 0.1 %, power 80 % -> delta0 = 4.13 (Baarda 1968).
+    assert delta0(0.001, 0.80) == pytest.approx(4.1321, abs=1e-4)
+    assert w_test_critical(0.001) == pytest.approx(3.2905, abs=1e-4)
+
+
+def test_tau_critical_matches_its_definition_by_simulation():
+    # Pope's tau: w_i / sigma0_hat for an unbiased model; its quantile from the closed form.
+    rng = np.random.default_rng(3)
+    A = np.column_stack([np.ones(12), np.arange(12.0)])
+    crit = w_test_critical(0.05, redundancy=10)
+    Y = A @ [1.0, 0.5] + rng.normal(size=(4000, 12))
+    exceed = 0
+    for y in Y:
+        exceed += np.abs(least_squares(A, y).w[0]) > crit
+    assert exceed / len(Y) == pytest.approx(0.05, abs=0.012)
+
+
+def test_weighted_ls_matches_numpy_and_redundancy_identities():
+    rng = np.random.default_rng(0)
+    m, n = 30, 4
+    A = rng.normal(size=(m, n))
+    sigma = rng.uniform(0.5, 2.0, m)
+    y = A @ rng.normal(size=n) + sigma * rng.normal(size=m)
+    res = least_squares(A, y, sigma=sigma)
+    x_ref = np.linalg.lstsq(A / sigma[:, None], y / sigma, rcond=None)[0]
+    np.testing.assert_allclose(res.params, x_ref, rtol=1e-12)
+    assert res.redundancy_numbers.sum() == pytest.approx(m - n, abs=1e-10)
+    R = res.redundancy_matrix()
+    np.testing.assert_allclose(R @ R, R, atol=1e-12)  # idempotent
+    np.testing.assert_allclose(np.diag(R), res.redundancy_numbers, atol=1e-12)
+    np.testing.assert_allclose(R @ y, res.residuals, atol=1e-10)  # v = R y
+    Qvv = np.diag(sigma**2) - A @ res.cofactor @ A.T
+    np.testing.assert_allclose(np.diag(Qvv), res.qvv, rtol=1e-10)
+    np.testing.assert_allclose(
+        res.w, res.residuals / (res.sigma0 * np.sqrt(np.diag(Qvv))), rtol=1e-10
+    )
+    assert res.sigma0 == pytest.approx(np.sqrt(np.sum((res.residuals / sigma) ** 2) / (m - n)))
+
+
+def test_levelling_network_ls_and_mdb():
+    A, cases = levelling_network()
+    res = least_squares(A, cases["no_outlier"])
+    assert res.redundancy == 5
+    # Redundancy numbers of this network: the four direct observations share r = 0.4 ... by symmetry.
+    assert res.redundancy_numbers.sum() == pytest.approx(5.0)
+    expected_mdb = 4.1321 * res.sigma0 / np.sqrt(res.redundancy_numbers)
+    np.testing.assert_allclose(res.mdb, expected_mdb, rtol=1e-4)
+    thesis = least_squares(A, cases["no_outlier"], mdb_variant="thesis")
+    np.testing.assert_allclose(
+        thesis.mdb, 4.75 * np.sqrt(res.sigma0) / np.sqrt(res.redundancy_numbers)
+    )
+    # Data snooping finds the gross error of the one-outlier case first.
+    _, rejected = data_snooping(A, cases["one_outlier"])
+    assert rejected[0] == 0
+
+
+def test_w_test_with_apriori_sigma_is_standard_normal():
+    rng = np.random.default_rng(5)
+    A = np.column_stack([np.ones(20), np.linspace(0, 1, 20)])
+    ws = np.array(
+        [
+            least_squares(
+                A,
+                A @ [2, 3] + 0.1 * rng.normal(size=20),
+                sigma=np.full(20, 0.1),
+                sigma0_apriori=1.0,
+            ).w
+            for _ in range(500)
+        ]
+    )
+    # w_i ~ N(0, 1) exactly when sigma0 is known.
+    assert stats.kstest(ws[:, 7], "norm").pvalue > 0.01
+    assert ws.std() == pytest.approx(1.0, abs=0.05)
+
+
+def test_mdb_standard_formula():
+    r = np.array([0.5, 0.25, 0.0])
+    out = mdb(np.array([1.0, 2.0, 1.0]), r)
+    assert out[0] == pytest.approx(delta0() / np.sqrt(0.5))
+    assert out[1] == pytest.approx(2 * delta0() / 0.5)
+    assert np.isinf(out[2])
+
+
+def test_bad_input_is_reported():
+    A = np.column_stack([np.ones(5), np.ones(5)])
+    with pytest.raises(SingularMatrixError, match="singular"):
+        least_squares(A, np.arange(5.0))
+    with pytest.raises(InputError, match="fewer observations"):
+        least_squares(np.ones((2, 3)), np.ones(2))
+    with pytest.raises(InputError, match="non-finite"):
+        least_squares(np.ones((3, 1)), np.array([1.0, np.nan, 2.0]))
+    with pytest.raises(InputError, match="sigma"):
+        least_squares(np.ones((3, 1)), np.ones(3), sigma=np.array([1.0, -1.0, 1.0]))

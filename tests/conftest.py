@@ -1,0 +1,24 @@
+"""Shared fixtures: where the shared real data lives."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def shared_data_dir() -> Path:
+    """The project's shared/data folder: $TMMKIT_SHARED_DATA, or ../shared/data beside the repo."""
+    env = os.environ.get("TMMKIT_SHARED_DATA")
+    return Path(env) if env else ROOT.parent / "shared" / "data"
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    d = shared_data_dir()
+    if not d.is_dir():
+        pytest.fail(f"shared data not found at {d}; set TMMKIT_SHARED_DATA")
+    return d
