@@ -47,8 +47,12 @@ def main(argv: list[str] | None = None) -> int:
     except click.exceptions.Abort:
         click.echo("aborted", err=True)
         return 130
+    except click.UsageError as e:
+        where = f"{e.ctx.command_path} --help" if e.ctx is not None else "tmmkit --help"
+        click.echo(f"error: {e.format_message()} (see '{where}')", err=True)
+        return e.exit_code
     except click.ClickException as e:
-        e.show()
+        click.echo(f"error: {e.format_message()}", err=True)
         return e.exit_code
     except TmmkitError as e:
         click.echo(f"error: {e}", err=True)

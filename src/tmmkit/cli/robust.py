@@ -187,7 +187,7 @@ def estimator_options(f):
     return f
 
 
-@click.group()
+@click.group(epilog="Example:\n\n\b\n  tmmkit robust compare stackloss.csv\n")
 def robust() -> None:
     """Robust estimation and outlier detection on a regression or a geodetic network."""
 
@@ -202,8 +202,7 @@ def robust() -> None:
     "-m",
     default="lts",
     show_default=True,
-    type=click.Choice(list(METHODS)),
-    help="Estimator.",
+    help=f"Estimator: {', '.join(METHODS)}.",
 )
 @estimator_options
 @click.option(

@@ -1,0 +1,135 @@
+"""`tmmkit robust ...` end to end: outputs, JSON keys, and one-line errors for bad input."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from tmmkit import data
+from tmmkit.cli.main import main
+
+
+@pytest.fixture
+def network(tmp_path):
+    A, cases = data.levelling_network()
+    pa, py, ps = tmp_path / "A.csv", tmp_path / "y.csv", tmp_path / "s.csv"
+    np.savetxt(pa, A, delimiter=",", header="H1,H2,H3,H4", comments="")
+    np.savetxt(py, cases["one_outlier"], header="dh", comments="")
+    np.savetxt(ps, np.full(9, 0.01), header="sigma", comments="")
+    return pa, py, ps
+
+
+def run(capsys, *args):
+    code = main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_ls_on_a_network_prints_reliability_and_writes_json(capsys, network, tmp_path):
+    pa, py, ps = network
+    out_json = tmp_path / "ls.json"
+    code, out, err = run(
+        capsys,
+        "robust",
+        "fit",
+        "--design",
+        pa,
+        "--obs",
+        py,
+        "--sigma",
+        ps,
+        "--method",
+        "ls",
+        "--json",
+        out_json,
+    )
+    assert code == 0, err
+    assert "reliability" in out and "MDB" in out and "r_i" in out
+    d = json.loads(out_json.read_text())
+    for key in ("method", "params", "scale", "weights", "residuals", "outliers"):
+        assert key in d
+    assert d["method"] == "ls" and len(d["params"]) == 4
+    assert d["outliers"][0] == 0  # the gross error in observation 1 (0-based 0)
+    assert sum(d["redundancy_numbers"]) == pytest.approx(5.0)
+
+
+def test_regression_csv_adds_intercept_and_picks_response(capsys, tmp_path):
+    src = data.path("robust", "stackloss.csv")
+    out_json = tmp_path / "o.json"
+    code, _, err = run(capsys, "robust", "fit", src, "--method", "ls", "--json", out_json)
+    assert code == 0, err
+    d = json.loads(out_json.read_text())
+    # Least squares on stackloss (R lm): intercept first.
+    np.testing.assert_allclose(
+        d["params"], [-39.9196744, 0.7156402, 1.2952861, -0.1521225], rtol=1e-6
+    )
+    assert d["param_names"][0] == "(Intercept)"
+    code, _, err = run(
+        capsys, "robust", "fit", src, "--method", "ls", "--response", "Air.Flow", "--json", out_json
+    )
+    assert code == 0, err
+    assert json.loads(out_json.read_text())["param_names"] == [
+        "(Intercept)",
+        "Water.Temp",
+        "Acid.Conc.",
+        "y",
+    ]
+
+
+@pytest.mark.parametrize(
+    ("content", "expected"),
+    [
+        ("a,b,y\n1,2,3\n4,x,6\n7,8,9\n", "line 3, column 'b': 'x' is not a number"),
+        ("a,b,y\n1,2,3\n4,nan,6\n7,8,9\n", "line 3, column 'b': 'nan' is not finite"),
+        ("a,b,y\n1,2,3\n4,5\n", "line 3: 2 values, expected 3"),
+        ("a,y\n1,3\n", "fewer observations (1) than unknowns (2)"),
+        ("a,b,y\n1,2,3\n2,4,5\n3,6,7\n4,8,9\n", "singular"),
+    ],
+)
+def test_bad_csv_gets_one_line_error(capsys, tmp_path, content, expected):
+    f = tmp_path / "bad.csv"
+    f.write_text(content)
+    code, out, err = run(capsys, "robust", "fit", f, "--method", "ls")
+    assert code != 0
+    assert expected in err
+    assert len(err.strip().splitlines()) == 1
+    assert "Traceback" not in err + out
+
+
+def test_unknown_method_and_missing_file(capsys, tmp_path):
+    code, _, err = run(
+        capsys, "robust", "fit", data.path("robust", "stackloss.csv"), "--method", "nope"
+    )
+    assert code == 2 and "unknown method 'nope'" in err and len(err.strip().splitlines()) == 1
+    code, _, err = run(capsys, "robust", "fit", tmp_path / "missing.csv")
+    assert code == 2 and "missing.csv" in err
+
+
+def test_option_the_method_does_not_take(capsys):
+    code, _, err = run(
+        capsys,
+        "robust",
+        "fit",
+        data.path("robust", "stackloss.csv"),
+        "--method",
+        "ls",
+        "--tuning",
+        "2",
+    )
+    assert code == 2 and "has no option 'tuning'" in err
+
+
+def test_help_has_examples(capsys):
+    for cmd in (
+        ["--help"],
+        ["robust", "--help"],
+        ["robust", "fit", "--help"],
+        ["robust", "compare", "--help"],
+        ["robust", "forward-search", "--help"],
+        ["demo", "--help"],
+    ):
+        code, out, _ = run(capsys, *cmd)
+        assert code == 0
+        assert "Example" in out, cmd
