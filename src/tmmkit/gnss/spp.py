@@ -1,0 +1,389 @@
+"""Single point positioning (SPP), vectorised over epochs.
+
+Per epoch, unknowns: receiver ECEF position (X, Y, Z) [m] and one receiver clock bias [m] per
+constellation. Observation equation of a pseudorange (atmosphere and satellite clock already
+removed, as in the smartLoc data):
+
+    rho = |X_s - X_r| + (omega_e / c) (X_s Y_r - Y_s X_r) + c dt_sys + e
+
+with the Sagnac (Earth-rotation during signal travel) term in its first-order form
+(IS-GPS-200; Kaplan & Hegarty 2006, eq 2.53). Linearised at the current estimate the design row is
+(-u_s', 1 in the column of the satellite's system), u_s the unit vector to the satellite.
+
+Epochs are padded to the largest satellite count; a missing satellite has weight 0. All epochs
+iterate together (batched normal equations), so 10^3-10^4 epochs cost a few numpy calls.
+
+Estimators (``method``):
+
+- ``ls``: weighted Gauss-Newton least squares;
+- ``huber``, ``hampel``, ``bisquare``: M-estimators by IRLS on the standardised residuals
+  u = sqrt(p) e / S, S the per-epoch MAD (eq 2-3 of the thesis) floored at the a priori level
+  (``min_scale``, 1 = the a priori sigmas are right), started from an LTS-like clean subset
+  (``start="lts"``, random elemental subsets of the linearised model per epoch) or from LS;
+- ``snooping``: Baarda data snooping / RAIM fault detection and exclusion, one satellite per
+  round, with the w-test at ``alpha``, until no |w| exceeds the critical value or the redundancy
+  would fall below 1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tmmkit.errors import InputError
+from tmmkit.io.smartloc import SYSTEMS, Pseudoranges
+from tmmkit.robust.mestimators import hampel_weight, huber_weight
+
+OMEGA_E = 7.2921151467e-5
+"""Earth rotation rate [rad/s] (WGS84)."""
+C_LIGHT = 299792458.0
+"""Speed of light [m/s]."""
+
+METHODS = ("ls", "huber", "hampel", "bisquare", "snooping")
+
+
+@dataclass
+class Epochs:
+    """Pseudoranges of many epochs, padded to (E, S)."""
+
+    t: np.ndarray
+    rho: np.ndarray
+    var: np.ndarray
+    sat_pos: np.ndarray
+    """(E, S, 3) [m]"""
+    sat_id: np.ndarray
+    clock_col: np.ndarray
+    """Index (E, S) of the clock unknown of each satellite's system (0..k-1)."""
+    elevation: np.ndarray
+    cn0: np.ndarray
+    valid: np.ndarray
+    systems: list[str]
+
+    @property
+    def n_clocks(self) -> int:
+        return len(self.systems)
+
+
+def epochs_from_pseudoranges(pr: Pseudoranges, time_decimals: int = 3) -> Epochs:
+    """Group pseudoranges by time stamp (rounded to ``time_decimals``) into padded arrays."""
+    if len(pr) == 0:
+        raise InputError("no pseudoranges")
+    tr = np.round(pr.t, time_decimals)
+    t, inv, counts = np.unique(tr, return_inverse=True, return_counts=True)
+    E, S = t.size, int(counts.max())
+    order = np.argsort(inv, kind="stable")
+    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    slot = np.empty(len(pr), dtype=int)
+    slot[order] = np.arange(len(pr)) - np.repeat(start, counts)
+    codes = sorted(set(pr.system.tolist()))
+    col = {c: j for j, c in enumerate(codes)}
+
+    def pad(values, fill=0.0, dtype=float, extra=()):
+        out = np.full((E, S, *extra), fill, dtype=dtype)
+        out[inv, slot] = values
+        return out
+
+    valid = pad(True, False, bool)
+    return Epochs(
+        t=t,
+        rho=pad(pr.rho),
+        var=pad(pr.var, 1.0),
+        sat_pos=pad(pr.sat_pos, 0.0, float, (3,)),
+        sat_id=pad(pr.sat_id, -1, int),
+        clock_col=pad(np.array([col[c] for c in pr.system]), 0, int),
+        elevation=pad(pr.elevation),
+        cn0=pad(pr.cn0),
+        valid=valid,
+        systems=[SYSTEMS.get(c, str(c)) for c in codes],
+    )
+
+
+def observation_weights(ep: Epochs, weighting: str = "given") -> np.ndarray:
+    """Weights p = 1 / sigma^2 [1/m^2] of the pseudoranges (0 for padding).
+
+    ``given``: the variances in the data; ``elevation``: sigma = 3 m / sin(elevation) (an
+    elevation mask of 5 deg); ``cn0``: sigma^2 = 10^((45 - C/N0) / 10) * 9 m^2 (a SIGMA-epsilon
+    type model, Hartinger & Brunner 1999, 3 m at 45 dB-Hz).
+    """
+    if weighting == "given":
+        var = ep.var
+    elif weighting == "elevation":
+        s = 3.0 / np.sin(np.radians(np.clip(ep.elevation, 5.0, 90.0)))
+        var = s * s
+    elif weighting == "cn0":
+        var = 9.0 * 10.0 ** ((45.0 - ep.cn0) / 10.0)
+    else:
+        raise InputError(f"unknown weighting {weighting!r}; expected given, elevation or cn0")
+    return np.where(ep.valid, 1.0 / var, 0.0)
+
+
+def _sat_geometry(ep: Epochs, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Modelled pseudoranges (E, S) and design matrices (E, S, 3 + k) at the states x (E, 3 + k)."""
+    d = ep.sat_pos - x[:, None, :3]
+    r = np.linalg.norm(d, axis=-1)
+    r = np.where(ep.valid, r, 1.0)
+    sagnac = (
+        OMEGA_E
+        / C_LIGHT
+        * (ep.sat_pos[..., 0] * x[:, None, 1] - ep.sat_pos[..., 1] * x[:, None, 0])
+    )
+    clocks = np.take_along_axis(x[:, 3:], ep.clock_col, axis=1)
+    pred = r + sagnac + clocks
+    E, S = ep.rho.shape
+    A = np.zeros((E, S, 3 + ep.n_clocks))
+    A[..., :3] = -d / r[..., None]
+    # Sagnac term's derivative is ~1e-6 of the geometric one and is kept for exactness.
+    A[..., 0] -= OMEGA_E / C_LIGHT * ep.sat_pos[..., 1]
+    A[..., 1] += OMEGA_E / C_LIGHT * ep.sat_pos[..., 0]
+    np.put_along_axis(A[..., 3:], ep.clock_col[..., None], 1.0, axis=-1)
+    return pred, A
+
+
+def _normal_solve(
+    A: np.ndarray, e: np.ndarray, w: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Batched WLS step: dx (E, u), N^-1 (E, u, u) and a mask of the solvable epochs.
+
+    A clock column with no satellite in an epoch gets a unit pseudo-observation (clock = 0), so
+    the other unknowns are still solved; an epoch with fewer satellites than unknowns is not.
+    """
+    Aw = A * w[..., None]
+    N = np.einsum("esi,esj->eij", Aw, A)
+    b = np.einsum("esi,es->ei", Aw, e)
+    used_col = np.einsum("esi->ei", (A != 0) & (w[..., None] > 0))
+    absent = used_col[:, 3:] == 0
+    diag = N[:, 3:, 3:].diagonal(axis1=1, axis2=2).copy()
+    diag[absent] += 1.0
+    idx = np.arange(3, A.shape[-1])
+    N[:, idx, idx] = diag
+    n_obs = (w > 0).sum(axis=1)
+    n_unk = 3 + (~absent).sum(axis=1)
+    ok = n_obs >= n_unk
+    cond = np.linalg.cond(np.where(ok[:, None, None], N, np.eye(N.shape[-1])))
+    ok &= np.isfinite(cond) & (cond < 1e12)
+    Nsafe = np.where(ok[:, None, None], N, np.eye(N.shape[-1]))
+    Ninv = np.linalg.inv(Nsafe)
+    dx = np.einsum("eij,ej->ei", Ninv, np.where(ok[:, None], b, 0.0))
+    return dx, Ninv, ok
+
+
+def _gauss_newton(ep: Epochs, w: np.ndarray, x0: np.ndarray, max_iter: int = 15, tol: float = 1e-4):
+    x = x0.copy()
+    ok = np.ones(x.shape[0], dtype=bool)
+    for _ in range(max_iter):
+        pred, A = _sat_geometry(ep, x)
+        dx, Ninv, ok = _normal_solve(A, np.where(ep.valid, ep.rho - pred, 0.0), w)
+        x += dx
+        if np.all(np.abs(dx[ok]) < tol):
+            break
+    pred, A = _sat_geometry(ep, x)
+    return x, np.where(ep.valid, ep.rho - pred, 0.0), A, Ninv, ok
+
+
+def _per_epoch_mad(z: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    zz = np.where(mask, z, np.nan)
+    med = np.nanmedian(zz, axis=1, keepdims=True)
+    return np.nanmedian(np.abs(zz - med), axis=1) / 0.6744897501960817
+
+
+def bisquare_weight(u: np.ndarray, c: float = 4.685) -> np.ndarray:
+    """Tukey's biweight omega(u) = (1 - (u/c)^2)^2 for |u| <= c, else 0."""
+    t = np.clip(1.0 - (u / c) ** 2, 0.0, None)
+    return t * t
+
+
+WEIGHTS = {
+    "huber": lambda u: huber_weight(u, 1.345),
+    "hampel": lambda u: hampel_weight(u, 1.7, 3.4, 8.5),
+    "bisquare": lambda u: bisquare_weight(u, 4.685),
+}
+
+
+def _lts_start(
+    ep: Epochs,
+    x_ls: np.ndarray,
+    e: np.ndarray,
+    A: np.ndarray,
+    p: np.ndarray,
+    rng: np.random.Generator,
+    n_subsets: int,
+) -> np.ndarray:
+    """Per-epoch LTS on the linearised model (exact over tens of metres): best of random
+    elemental subsets by the sum of the h smallest weighted squared residuals, batched."""
+    E, S, u = A.shape
+    nv = ep.valid.sum(axis=1)
+    key = rng.random((E, n_subsets, S)) + np.where(ep.valid, 0.0, 2.0)[:, None, :]
+    pick = np.argsort(key, axis=2)[:, :, :u]  # u valid satellites per subset
+    As = np.take_along_axis(A[:, None], pick[..., None], axis=2)  # (E, K, u, u)
+    es = np.take_along_axis(e[:, None], pick, axis=2)
+    det = np.linalg.det(As)
+    good = np.abs(det) > 1e-9
+    sol = np.linalg.solve(
+        np.where(good[..., None, None], As, np.eye(u)),
+        np.where(good[..., None], es, 0.0)[..., None],
+    )[..., 0]
+    r = e[:, None, :] - np.einsum("esu,eku->eks", A, sol)
+    r2 = np.where(ep.valid[:, None, :], r * r * p[:, None, :], np.inf)
+    h = (nv + u + 1) // 2
+    srt = np.sort(r2, axis=2)
+    csum = np.cumsum(np.where(np.isfinite(srt), srt, 0.0), axis=2)
+    obj = np.take_along_axis(csum, (h - 1)[:, None, None].repeat(n_subsets, 1), axis=2)[..., 0]
+    obj = np.where(good, obj, np.inf)
+    best = np.argmin(obj, axis=1)
+    dx = sol[np.arange(E), best]
+    return x_ls + np.where((nv > u)[:, None], dx, 0.0)
+
+
+@dataclass
+class SPPResult:
+    """Per-epoch fixes. ``ecef`` (E, 3) [m]; NaN where ``status`` is not 'ok' (reported)."""
+
+    t: np.ndarray
+    ecef: np.ndarray
+    clocks: np.ndarray
+    """Receiver clock bias per constellation (E, k) [m]."""
+    cov: np.ndarray
+    """Covariance of the position (E, 3, 3) [m^2], ECEF."""
+    used: np.ndarray
+    """(E, S) satellites with non-zero final weight (or not excluded)."""
+    weights: np.ndarray
+    """(E, S) final robust weight factors in [0, 1] (1 for LS)."""
+    residuals: np.ndarray
+    sat_id: np.ndarray
+    n_sats: np.ndarray
+    n_used: np.ndarray
+    sigma0: np.ndarray
+    dop: dict[str, np.ndarray]
+    status: np.ndarray
+    method: str
+    systems: list[str]
+    extras: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> np.ndarray:
+        return self.status == "ok"
+
+    def rejected(self, epoch: int) -> list[int]:
+        """Satellite ids rejected (weight < 0.5) in one epoch."""
+        v = self.sat_id[epoch] >= 0
+        return [int(s) for s in self.sat_id[epoch][v & (self.weights[epoch] < 0.5)]]
+
+
+def _dops(ep: Epochs, A: np.ndarray, x: np.ndarray, mask: np.ndarray) -> dict[str, np.ndarray]:
+    from tmmkit.frames.geodetic import R_ecef_from_enu, ecef_to_geodetic
+
+    _dx, Q, ok = _normal_solve(A, np.zeros(mask.shape), mask.astype(float))
+    good = np.isfinite(x[:, 0])
+    if not good.any():
+        nan = np.full(x.shape[0], np.nan)
+        return {"gdop": nan, "pdop": nan, "hdop": nan, "vdop": nan}
+    lat, lon, _ = ecef_to_geodetic(np.mean(x[good, :3], axis=0))
+    R = R_ecef_from_enu(float(lat), float(lon))
+    Qenu = np.einsum("ji,ejk,kl->eil", R, Q[:, :3, :3], R)
+    g = np.sqrt(np.trace(Q, axis1=1, axis2=2))
+    out = {
+        "gdop": g,
+        "pdop": np.sqrt(np.trace(Q[:, :3, :3], axis1=1, axis2=2)),
+        "hdop": np.sqrt(Qenu[:, 0, 0] + Qenu[:, 1, 1]),
+        "vdop": np.sqrt(Qenu[:, 2, 2]),
+    }
+    return {k: np.where(ok, v, np.nan) for k, v in out.items()}
+
+
+def single_point_positioning(
+    ep: Epochs,
+    *,
+    method: str = "ls",
+    weighting: str = "given",
+    start: str = "lts",
+    min_scale: float = 1.0,
+    alpha: float = 0.001,
+    n_subsets: int = 300,
+    max_iter: int = 30,
+    seed: int = 0,
+) -> SPPResult:
+    """Position fixes for all epochs with ``method`` in :data:`METHODS` (see the module doc)."""
+    if method not in METHODS:
+        raise InputError(f"unknown GNSS method {method!r}; expected one of {', '.join(METHODS)}")
+    if start not in ("lts", "ls"):
+        raise InputError(f"unknown start {start!r}; expected lts or ls")
+    p = observation_weights(ep, weighting)
+    E, _S = ep.rho.shape
+    x0 = np.zeros((E, 3 + ep.n_clocks))
+    x, e, A, Ninv, ok = _gauss_newton(ep, p, x0)
+    factor = np.where(ep.valid, 1.0, 0.0)
+    it = 0
+    if method in WEIGHTS:
+        wf = WEIGHTS[method]
+        if start == "lts":
+            x = _lts_start(ep, x, e, A, p, np.random.default_rng(seed), n_subsets)
+        for it in range(1, max_iter + 1):  # noqa: B007
+            pred, A = _sat_geometry(ep, x)
+            e = np.where(ep.valid, ep.rho - pred, 0.0)
+            z = e * np.sqrt(p)
+            s = np.maximum(_per_epoch_mad(z, ep.valid), min_scale)
+            factor = np.where(ep.valid, wf(z / s[:, None]), 0.0)
+            dx, Ninv, ok = _normal_solve(A, e, p * factor)
+            x += dx
+            if np.all(np.abs(dx[ok]) < 1e-3):
+                break
+        pred, A = _sat_geometry(ep, x)
+        e = np.where(ep.valid, ep.rho - pred, 0.0)
+    elif method == "snooping":
+        factor, x, e, A, Ninv, ok, it = _snooping(ep, p, x, alpha)
+    w_final = p * factor
+    used = ep.valid & (factor > 0.5)
+    n_used = used.sum(axis=1)
+    f = (w_final > 0).sum(axis=1) - (3 + ep.n_clocks)
+    vpv = (w_final * e * e).sum(axis=1)
+    sigma0 = np.where(f > 0, np.sqrt(vpv / np.maximum(f, 1)), np.nan)
+    s0 = np.where(np.isfinite(sigma0), np.maximum(sigma0, 1.0), 1.0)
+    cov = Ninv[:, :3, :3] * (s0**2)[:, None, None]
+    status = np.where(ok, "ok", "too few satellites or singular geometry")
+    ecef = np.where(ok[:, None], x[:, :3], np.nan)
+    dop = _dops(ep, A, np.where(ok[:, None], x, np.nan), used)
+    return SPPResult(
+        t=ep.t,
+        ecef=ecef,
+        clocks=np.where(ok[:, None], x[:, 3:], np.nan),
+        cov=cov,
+        used=used,
+        weights=factor,
+        residuals=e,
+        sat_id=ep.sat_id,
+        n_sats=ep.valid.sum(axis=1),
+        n_used=n_used,
+        sigma0=sigma0,
+        dop=dop,
+        status=status,
+        method=method,
+        systems=ep.systems,
+        extras={"iterations": it, "weighting": weighting},
+    )
+
+
+def _snooping(ep: Epochs, p: np.ndarray, x: np.ndarray, alpha: float):
+    """Iterative w-test exclusion (RAIM FDE), all epochs in parallel, one satellite per round."""
+    from tmmkit.adjustment.reliability import w_test_critical
+
+    crit = w_test_critical(alpha)
+    factor = np.where(ep.valid, 1.0, 0.0)
+    u = 3 + ep.n_clocks
+    rounds = 0
+    while True:
+        x, e, A, Ninv, ok = _gauss_newton(ep, p * factor, x, max_iter=5)
+        w = p * factor
+        h = np.einsum("esi,eij,esj->es", A, Ninv, A)
+        qvv = np.where(w > 0, 1.0 / np.where(w > 0, p, 1.0) - h, 0.0)
+        stat = np.where(qvv > 1e-9, np.abs(e) / np.sqrt(np.abs(qvv) + 1e-300), 0.0)
+        stat = np.where(w > 0, stat, 0.0)
+        f = (w > 0).sum(axis=1) - u
+        worst = np.argmax(stat, axis=1)
+        top = stat[np.arange(stat.shape[0]), worst]
+        reject = ok & (top > crit) & (f >= 2)
+        if not reject.any() or rounds > ep.rho.shape[1]:
+            break
+        factor[np.flatnonzero(reject), worst[reject]] = 0.0
+        rounds += 1
+    return factor, x, e, A, Ninv, ok, rounds
