@@ -27,7 +27,7 @@ Estimators (``method``):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -140,8 +140,31 @@ def _sat_geometry(ep: Epochs, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return pred, A
 
 
+Prior = tuple[np.ndarray, np.ndarray, float] | None
+"""A pseudo-observation per epoch: row g (E, u), misclosure (E,), weight [1/m^2]."""
+
+
+def _height_prior(x: np.ndarray, height: float | None, sigma_height: float) -> Prior:
+    """Height aiding: h(x) = ``height`` [m, ellipsoidal] with sigma ``sigma_height`` [m].
+
+    The row is the ellipsoid normal (cos lat cos lon, cos lat sin lon, sin lat) at x.
+    """
+    if height is None:
+        return None
+    from tmmkit.frames.geodetic import ecef_to_geodetic
+
+    lat, lon, h = ecef_to_geodetic(x[:, :3])
+    la, lo = np.radians(lat), np.radians(lon)
+    g = np.zeros_like(x)
+    g[:, 0] = np.cos(la) * np.cos(lo)
+    g[:, 1] = np.cos(la) * np.sin(lo)
+    g[:, 2] = np.sin(la)
+    bad = ~np.isfinite(h)
+    return np.where(bad[:, None], 0.0, g), np.where(bad, 0.0, height - h), 1.0 / sigma_height**2
+
+
 def _normal_solve(
-    A: np.ndarray, e: np.ndarray, w: np.ndarray
+    A: np.ndarray, e: np.ndarray, w: np.ndarray, prior: Prior = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Batched WLS step: dx (E, u), N^-1 (E, u, u) and a mask of the solvable epochs.
 
@@ -151,6 +174,10 @@ def _normal_solve(
     Aw = A * w[..., None]
     N = np.einsum("esi,esj->eij", Aw, A)
     b = np.einsum("esi,es->ei", Aw, e)
+    if prior is not None:
+        g, dh, ph = prior
+        N = N + ph * np.einsum("ei,ej->eij", g, g)
+        b = b + ph * g * dh[:, None]
     used_col = np.einsum("esi->ei", (A != 0) & (w[..., None] > 0))
     absent = used_col[:, 3:] == 0
     diag = N[:, 3:, 3:].diagonal(axis1=1, axis2=2).copy()
@@ -158,7 +185,7 @@ def _normal_solve(
     idx = np.arange(3, A.shape[-1])
     N[:, idx, idx] = diag
     n_obs = (w > 0).sum(axis=1)
-    n_unk = 3 + (~absent).sum(axis=1)
+    n_unk = 3 + (~absent).sum(axis=1) - (prior is not None)
     ok = n_obs >= n_unk
     cond = np.linalg.cond(np.where(ok[:, None, None], N, np.eye(N.shape[-1])))
     ok &= np.isfinite(cond) & (cond < 1e12)
@@ -168,12 +195,22 @@ def _normal_solve(
     return dx, Ninv, ok
 
 
-def _gauss_newton(ep: Epochs, w: np.ndarray, x0: np.ndarray, max_iter: int = 15, tol: float = 1e-4):
+def _gauss_newton(
+    ep: Epochs,
+    w: np.ndarray,
+    x0: np.ndarray,
+    max_iter: int = 15,
+    tol: float = 1e-4,
+    height: float | None = None,
+    sigma_height: float = 1.0,
+):
     x = x0.copy()
     ok = np.ones(x.shape[0], dtype=bool)
-    for _ in range(max_iter):
+    for k in range(max_iter):
         pred, A = _sat_geometry(ep, x)
-        dx, Ninv, ok = _normal_solve(A, np.where(ep.valid, ep.rho - pred, 0.0), w)
+        # The height prior needs a position: it joins once the first iterations left the centre.
+        prior = _height_prior(x, height, sigma_height) if k >= 3 else None
+        dx, Ninv, ok = _normal_solve(A, np.where(ep.valid, ep.rho - pred, 0.0), w, prior)
         x += dx
         if np.all(np.abs(dx[ok]) < tol):
             break
@@ -302,8 +339,24 @@ def single_point_positioning(
     n_subsets: int = 300,
     max_iter: int = 30,
     seed: int = 0,
+    height: float | None = None,
+    sigma_height: float = 2.0,
+    min_cn0: float | None = None,
+    elevation_mask: float | None = None,
 ) -> SPPResult:
-    """Position fixes for all epochs with ``method`` in :data:`METHODS` (see the module doc)."""
+    """Position fixes for all epochs with ``method`` in :data:`METHODS` (see the module doc).
+
+    ``min_cn0`` [dB-Hz] and ``elevation_mask`` [deg] drop weak or low satellites before the fit;
+    ``height`` [m, ellipsoidal] adds a height pseudo-observation with ``sigma_height`` [m]
+    (height aiding, for a drive whose height is known, e.g. from a terrain model).
+    """
+    if min_cn0 is not None or elevation_mask is not None:
+        keep = ep.valid.copy()
+        if min_cn0 is not None:
+            keep &= ep.cn0 >= min_cn0
+        if elevation_mask is not None:
+            keep &= ep.elevation >= elevation_mask
+        ep = replace(ep, valid=keep)
     if method not in METHODS:
         raise InputError(f"unknown GNSS method {method!r}; expected one of {', '.join(METHODS)}")
     if start not in ("lts", "ls"):
@@ -311,7 +364,9 @@ def single_point_positioning(
     p = observation_weights(ep, weighting)
     E, _S = ep.rho.shape
     x0 = np.zeros((E, 3 + ep.n_clocks))
-    x, e, A, Ninv, ok = _gauss_newton(ep, p, x0)
+    x, e, A, Ninv, ok = _gauss_newton(
+        ep, p, x0, max_iter=20, height=height, sigma_height=sigma_height
+    )
     factor = np.where(ep.valid, 1.0, 0.0)
     it = 0
     if method in WEIGHTS:
@@ -324,14 +379,15 @@ def single_point_positioning(
             z = e * np.sqrt(p)
             s = np.maximum(_per_epoch_mad(z, ep.valid), min_scale)
             factor = np.where(ep.valid, wf(z / s[:, None]), 0.0)
-            dx, Ninv, ok = _normal_solve(A, e, p * factor)
+            prior = _height_prior(x, height, sigma_height)
+            dx, Ninv, ok = _normal_solve(A, e, p * factor, prior)
             x += dx
             if np.all(np.abs(dx[ok]) < 1e-3):
                 break
         pred, A = _sat_geometry(ep, x)
         e = np.where(ep.valid, ep.rho - pred, 0.0)
     elif method == "snooping":
-        factor, x, e, A, Ninv, ok, it = _snooping(ep, p, x, alpha)
+        factor, x, e, A, Ninv, ok, it = _snooping(ep, p, x, alpha, height, sigma_height)
     w_final = p * factor
     used = ep.valid & (factor > 0.5)
     n_used = used.sum(axis=1)
@@ -363,7 +419,14 @@ def single_point_positioning(
     )
 
 
-def _snooping(ep: Epochs, p: np.ndarray, x: np.ndarray, alpha: float):
+def _snooping(
+    ep: Epochs,
+    p: np.ndarray,
+    x: np.ndarray,
+    alpha: float,
+    height: float | None = None,
+    sigma_height: float = 1.0,
+):
     """Iterative w-test exclusion (RAIM FDE), all epochs in parallel, one satellite per round."""
     from tmmkit.adjustment.reliability import w_test_critical
 
@@ -372,7 +435,9 @@ def _snooping(ep: Epochs, p: np.ndarray, x: np.ndarray, alpha: float):
     u = 3 + ep.n_clocks
     rounds = 0
     while True:
-        x, e, A, Ninv, ok = _gauss_newton(ep, p * factor, x, max_iter=5)
+        x, e, A, Ninv, ok = _gauss_newton(
+            ep, p * factor, x, max_iter=5, height=height, sigma_height=sigma_height
+        )
         w = p * factor
         h = np.einsum("esi,eij,esj->es", A, Ninv, A)
         qvv = np.where(w > 0, 1.0 / np.where(w > 0, p, 1.0) - h, 0.0)
