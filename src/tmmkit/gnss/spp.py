@@ -34,6 +34,7 @@ import numpy as np
 from tmmkit.errors import InputError
 from tmmkit.io.smartloc import SYSTEMS, Pseudoranges
 from tmmkit.robust.mestimators import hampel_weight, huber_weight
+from tmmkit.robust.s_mm import weight_bisquare
 
 OMEGA_E = 7.2921151467e-5
 """Earth rotation rate [rad/s] (WGS84)."""
@@ -224,16 +225,10 @@ def _per_epoch_mad(z: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return np.nanmedian(np.abs(zz - med), axis=1) / 0.6744897501960817
 
 
-def bisquare_weight(u: np.ndarray, c: float = 4.685) -> np.ndarray:
-    """Tukey's biweight omega(u) = (1 - (u/c)^2)^2 for |u| <= c, else 0."""
-    t = np.clip(1.0 - (u / c) ** 2, 0.0, None)
-    return t * t
-
-
 WEIGHTS = {
     "huber": lambda u: huber_weight(u, 1.345),
     "hampel": lambda u: hampel_weight(u, 1.7, 3.4, 8.5),
-    "bisquare": lambda u: bisquare_weight(u, 4.685),
+    "bisquare": lambda u: weight_bisquare(u, 4.685),
 }
 
 

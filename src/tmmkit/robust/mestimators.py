@@ -1,0 +1,270 @@
+"""M- and GM-estimators by IRLS: Huber, Hampel, Mallows (thesis 2.1.1.1-2.1.1.3, Tab 1-2).
+
+All four minimise sum rho(u_i) with u_i = sqrt(p_i) e_i / S (eq 2), S the robust scale (eq 3)
+re-estimated at every iteration, by the IRLS engine of :mod:`tmmkit.robust.irls`, from the
+weighted least-squares start. Weight functions omega(u) = psi(u)/u:
+
+- Huber (Huber 1964; k = 2 after Draper & Smith): omega = min(1, k/|u|);
+- Hampel three-part redescending (Hampel et al. 1986; a, b, c = 1.7, 3.4, 8.5): 1 for |u| <= a,
+  a/|u| for a < |u| <= b, a (c - |u|) / ((c - b) |u|) for b < |u| <= c, 0 beyond c
+  (the thesis's MATLAB codes these intervals with chained comparisons; this is the intended
+  function, the same as MASS::psi.hampel);
+- Mallows GM (Tab 2): omega = l_i min(1, k/|u|) with a fixed leverage weight l_i, either
+  sqrt(r_i) from the redundancy numbers of the LS fit (eq 5-6) or, ``mallows_mcd``,
+  min(1, sqrt(chi2_{q, 0.975}) / RD_i), RD_i the robust Mahalanobis distance of the design row
+  (MCD of the q non-constant columns; Carosio 2001).
+
+Outliers. Default ``flag="weight"``: the thesis's definition, robust weight omega(u) < 1, i.e.
+|u| > k for Huber and Mallows, |u| > a for Hampel (for Mallows the leverage weight is not part of
+the flag). ``flag="cutoff"``: |u| > ``cutoff`` (default 2.5). ``extras["u"]`` holds u.
+MASS::rlm (``scale.est = "MAD"``, LS start): ``scale="mad0"`` with rlm's stopping rule
+(``criterion="residuals"``, ``tol=1e-4``) matches its coefficients to 1e-4 relative;
+``scale="rlm"`` (rlm's rounded 0.6745) replays its iterates to rounding, also where rlm stops
+unconverged at its ``maxit`` (pass the same ``max_iter``). The defaults (tol 1e-8 on scale and
+parameters) converge further: up to ~6e-4 of the largest coefficient from rlm's early stop.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+
+import numpy as np
+from scipy.stats import chi2
+
+from tmmkit.adjustment.gauss_markov import least_squares
+from tmmkit.errors import InputError
+from tmmkit.robust.irls import RLM_SCALE, IRLSOutcome, check_inputs, irls
+from tmmkit.robust.mcd import mcd
+from tmmkit.robust.result import RobustResult
+from tmmkit.robust.scale import SCALES
+
+HUBER_K = 2.0
+HAMPEL_ABC = (1.7, 3.4, 8.5)
+DEFAULT_CUTOFF = 2.5
+FLAGS = ("weight", "cutoff")
+
+
+def huber_weight(u: np.ndarray, k: float = HUBER_K) -> np.ndarray:
+    """Huber's omega(u) = psi(u)/u = min(1, k/|u|)."""
+    a = np.abs(u)
+    return np.where(a <= k, 1.0, k / np.where(a > k, a, 1.0))
+
+
+def hampel_weight(
+    u: np.ndarray, a: float = HAMPEL_ABC[0], b: float = HAMPEL_ABC[1], c: float = HAMPEL_ABC[2]
+) -> np.ndarray:
+    """Hampel's three-part omega(u) (Tab 1), see the module docstring."""
+    x = np.abs(u)
+    safe = np.where(x > 0, x, 1.0)
+    return np.select(
+        [x <= a, x <= b, x <= c],
+        [1.0, a / safe, a * (c - x) / ((c - b) * safe)],
+        default=0.0,
+    )
+
+
+def _check_common(scale: str, flag: str, cutoff: float) -> None:
+    if scale not in (*SCALES, RLM_SCALE):
+        raise InputError(
+            f"unknown scale {scale!r}; expected one of {', '.join((*SCALES, RLM_SCALE))}"
+        )
+    if flag not in FLAGS:
+        raise InputError(f"unknown flag rule {flag!r}; expected one of {', '.join(FLAGS)}")
+    if not (np.isfinite(cutoff) and cutoff > 0):
+        raise InputError(f"cutoff must be a positive number, got {cutoff!r}")
+
+
+def _result(
+    method: str,
+    out: IRLSOutcome,
+    p: np.ndarray,
+    flag: str,
+    cutoff: float,
+    weight_threshold: float,
+    extras: dict,
+) -> RobustResult:
+    if flag == "weight":
+        outliers = np.abs(out.u) > weight_threshold
+    else:
+        outliers = np.abs(out.u) > cutoff
+    # observations with a priori weight 0 take no part: weight 0, never flagged
+    used = p > 0
+    weights = np.where(used, out.robust_weights * extras.get("leverage", 1.0), 0.0)
+    outliers &= used
+    return RobustResult(
+        method=method,
+        params=out.params,
+        residuals=out.residuals,
+        weights=weights,
+        outliers=outliers,
+        scale=out.scale,
+        iterations=out.iterations,
+        converged=out.converged,
+        extras={
+            "u": out.u,
+            "total_weights": out.total_weights,
+            "step_weights": out.step_weights,
+            "flag": flag,
+            **extras,
+        },
+    )
+
+
+def huber(
+    A: np.ndarray,
+    y: np.ndarray,
+    *,
+    weights: np.ndarray | None = None,
+    tuning: float = HUBER_K,
+    scale: str = "mad",
+    tol: float = 1e-8,
+    max_iter: int = 500,
+    flag: str = "weight",
+    cutoff: float = DEFAULT_CUTOFF,
+    criterion: str = "scale-params",
+) -> RobustResult:
+    """Huber M-estimate (thesis 2.1.1.1) by IRLS with the scale re-estimated each step.
+
+    ``tuning`` is k (default 2, Draper & Smith; 1.345 gives 95 % efficiency), ``scale`` ``"mad"``
+    (eq 3) or ``"mad0"`` (MASS::rlm), ``tol`` the relative change of scale and parameters.
+    ``weights`` are a priori weights p_i, multiplied into the robust weights.
+    ``RobustResult.weights`` are the robust weights min(1, k/|u|); ``scale`` is S (units of y
+    for unit weight).
+    """
+    A, y, p = check_inputs(A, y, weights)
+    k = float(tuning)
+    if not k > 0:
+        raise InputError(f"Huber tuning k must be positive, got {tuning!r}")
+    _check_common(scale, flag, cutoff)
+    out = irls(A, y, partial(huber_weight, k=k), p=p, scale=scale, tol=tol, max_iter=max_iter,
+               method="huber", criterion=criterion)
+    return _result("huber", out, p, flag, cutoff, k, {"tuning": k, "scale_kind": scale})
+
+
+def hampel(
+    A: np.ndarray,
+    y: np.ndarray,
+    *,
+    weights: np.ndarray | None = None,
+    tuning: tuple[float, float, float] = HAMPEL_ABC,
+    scale: str = "mad",
+    tol: float = 1e-8,
+    max_iter: int = 500,
+    flag: str = "weight",
+    cutoff: float = DEFAULT_CUTOFF,
+    criterion: str = "scale-params",
+) -> RobustResult:
+    """Hampel three-part redescending M-estimate (thesis 2.1.1.2, Tab 1), LS start.
+
+    ``tuning`` = (a, b, c), 0 < a <= b < c (default 1.7, 3.4, 8.5). Observations with |u| > c get
+    weight 0. Being redescending, the result depends on the (LS) start.
+    """
+    A, y, p = check_inputs(A, y, weights)
+    try:
+        a, b, c = (float(t) for t in tuning)
+    except (TypeError, ValueError):
+        raise InputError(f"Hampel tuning must be three numbers (a, b, c), got {tuning!r}") from None
+    if not 0 < a <= b < c:
+        raise InputError(f"Hampel tuning needs 0 < a <= b < c, got {tuning!r}")
+    _check_common(scale, flag, cutoff)
+    out = irls(A, y, partial(hampel_weight, a=a, b=b, c=c), p=p, scale=scale, tol=tol,
+               max_iter=max_iter, method="hampel", criterion=criterion)
+    return _result("hampel", out, p, flag, cutoff, a, {"tuning": (a, b, c), "scale_kind": scale})
+
+
+def _mallows(
+    method: str,
+    A: np.ndarray,
+    y: np.ndarray,
+    p: np.ndarray,
+    leverage: np.ndarray,
+    tuning: float,
+    scale: str,
+    tol: float,
+    max_iter: int,
+    flag: str,
+    cutoff: float,
+    criterion: str,
+    extras: dict,
+) -> RobustResult:
+    k = float(tuning)
+    if not k > 0:
+        raise InputError(f"Mallows tuning k must be positive, got {tuning!r}")
+    _check_common(scale, flag, cutoff)
+    out = irls(A, y, partial(huber_weight, k=k), p=p, scale=scale, leverage=leverage, tol=tol,
+               max_iter=max_iter, method=method, criterion=criterion)
+    return _result(method, out, p, flag, cutoff, k,
+                   {"tuning": k, "scale_kind": scale, "leverage": leverage, **extras})
+
+
+def mallows(
+    A: np.ndarray,
+    y: np.ndarray,
+    *,
+    weights: np.ndarray | None = None,
+    tuning: float = HUBER_K,
+    scale: str = "mad",
+    tol: float = 1e-8,
+    max_iter: int = 500,
+    flag: str = "weight",
+    cutoff: float = DEFAULT_CUTOFF,
+    criterion: str = "scale-params",
+) -> RobustResult:
+    """Mallows GM-estimate with leverage weights sqrt(r_i) (thesis Tab 2, eq 5-6).
+
+    r_i are the redundancy numbers of the (a priori weighted) LS fit. ``RobustResult.weights`` is
+    l_i min(1, k/|u|); ``extras["leverage"]`` the l_i; the outlier flag uses min(1, k/|u|) only.
+    The default k = 2 is the spec's (Tab 2); the thesis's MATLAB script runs Mallows with
+    k = 1.8 (``tuning=1.8``), which on the levelling network's one-outlier case is the
+    difference between missing and finding observation 1.
+    """
+    A, y, p = check_inputs(A, y, weights)
+    r = least_squares(A, y, weights=p).redundancy_numbers
+    lev = np.sqrt(np.clip(r, 0.0, 1.0))
+    return _mallows("mallows", A, y, p, lev, tuning, scale, tol, max_iter, flag, cutoff,
+                    criterion, {"redundancy_numbers": r})
+
+
+def design_columns(A: np.ndarray) -> np.ndarray:
+    """Indices of the non-constant columns of A (the intercept column is not a design variable)."""
+    return np.flatnonzero(np.ptp(A, axis=0) > 0)
+
+
+def mallows_mcd(
+    A: np.ndarray,
+    y: np.ndarray,
+    *,
+    weights: np.ndarray | None = None,
+    tuning: float = HUBER_K,
+    scale: str = "mad",
+    tol: float = 1e-8,
+    max_iter: int = 500,
+    flag: str = "weight",
+    cutoff: float = DEFAULT_CUTOFF,
+    criterion: str = "scale-params",
+    quantile: float = 0.975,
+    seed: int = 0,
+) -> RobustResult:
+    """Mallows GM-estimate with robust leverage weights (Carosio 2001; thesis 2.1.1.3).
+
+    l_i = min(1, sqrt(chi2_{q, quantile}) / RD_i), RD_i the robust Mahalanobis distance of row i
+    of the q non-constant design columns, from FAST-MCD (:func:`tmmkit.robust.mcd.mcd`, seeded by
+    ``seed``). With no non-constant column every l_i = 1 (plain Huber). An MCD exact fit (h rows
+    on a hyperplane) raises :class:`~tmmkit.errors.SingularMatrixError`.
+    """
+    A, y, p = check_inputs(A, y, weights)
+    if not 0 < quantile < 1:
+        raise InputError(f"quantile must be in (0, 1), got {quantile!r}")
+    cols = design_columns(A)
+    if cols.size == 0:
+        rd = np.zeros(A.shape[0])
+    else:
+        X = A[:, cols]
+        est = mcd(X[p > 0], seed=seed)  # observations with p = 0 take no part
+        Z = np.linalg.solve(np.linalg.cholesky(est.covariance), (X - est.location).T)
+        rd = np.sqrt(np.einsum("ij,ij->j", Z, Z))
+    cut = float(np.sqrt(chi2.ppf(quantile, max(cols.size, 1))))
+    lev = np.minimum(1.0, cut / np.where(rd > 0, rd, np.inf))
+    lev = np.where(rd > 0, lev, 1.0)
+    return _mallows("mallows-mcd", A, y, p, lev, tuning, scale, tol, max_iter, flag, cutoff,
+                    criterion, {"robust_distances": rd, "distance_cutoff": cut})
