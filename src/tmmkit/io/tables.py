@@ -20,6 +20,8 @@ class Table:
     columns: list[str]
     data: np.ndarray
     header: bool
+    lines: np.ndarray | None = None
+    """1-based line number in the file of each data row."""
 
     def column(self, name: str) -> np.ndarray:
         try:
@@ -38,12 +40,15 @@ def _is_number(text: str) -> bool:
     return True
 
 
-def read_table(path: str | os.PathLike[str], *, header: bool | None = None) -> Table:
+def read_table(
+    path: str | os.PathLike[str], *, header: bool | None = None, allow_empty: bool = False
+) -> Table:
     """Read a comma-separated numeric table.
 
     ``header=None`` detects a header row (a first row with a non-numeric cell). Every row must
     have as many cells as the first; every cell must be a finite number. Errors name the file,
-    the 1-based line and the column.
+    the 1-based line and the column. ``allow_empty``: an empty cell is read as NaN (a missing
+    value) instead of being an error.
     """
     p = Path(path)
     if not p.is_file():
@@ -76,6 +81,9 @@ def read_table(path: str | os.PathLike[str], *, header: bool | None = None) -> T
                 f"{p}, line {line}: {len(cells)} values, expected {ncol} ({', '.join(columns)})"
             )
         for j, cell in enumerate(cells):
+            if allow_empty and not cell.strip():
+                data[k, j] = np.nan
+                continue
             try:
                 v = float(cell)
             except ValueError:
@@ -87,4 +95,5 @@ def read_table(path: str | os.PathLike[str], *, header: bool | None = None) -> T
                     f"{p}, line {line}, column {columns[j]!r}: {cell.strip()!r} is not finite"
                 )
             data[k, j] = v
-    return Table(path=p, columns=columns, data=data, header=header)
+    lines = np.array([line for line, _ in body], dtype=int)
+    return Table(path=p, columns=columns, data=data, header=header, lines=lines)

@@ -1,0 +1,1 @@
+"""GNSS + odometer fusion: pipeline, evaluation against a reference."""

@@ -1,0 +1,261 @@
+"""Evaluation of a trajectory against a reference (thesis 3.1 and Tab 17-19).
+
+Per solution epoch: the reference is interpolated (linearly) to the epoch t + ``time_offset``;
+epochs outside the reference's span, or inside a gap of the reference longer than ``max_gap``,
+are skipped and counted. The lever arm (forward, left) [m] from the solution's point to the
+reference's point, in the body frame, is rotated by the heading (from east counter-clockwise)
+and added to the solution (Tab 11-12): p_ref_point = p + R(theta) (lf, ll). The 2D difference
+is the horizontal distance in the solution's frame, the 3D one adds the up component when both
+have heights.
+
+Metrics (names fixed, used by ``metrics.json``): ``delta2d_mean`` and ``delta2d_std`` (the
+thesis's "mean" and "SQM" of the 2D distance; sample standard deviation, ddof = 1),
+``delta2d_rmse``, ``delta2d_median``, ``delta2d_p95`` (linear-interpolated percentile),
+``delta2d_max``, ``n_epochs`` (compared epochs), plus ``n_skipped`` and the 3D counterparts.
+"""
+
+from __future__ import annotations
+
+import html as _html
+from dataclasses import dataclass
+
+import numpy as np
+
+from tmmkit.errors import InputError
+from tmmkit.io.trajectory import Trajectory
+
+METRIC_NAMES = ("delta2d_mean", "delta2d_std", "delta2d_rmse", "delta2d_median", "delta2d_p95",
+                "delta2d_max", "n_epochs")
+
+
+@dataclass
+class Comparison:
+    """Per-epoch differences solution - reference [m] in the solution's frame."""
+
+    t: np.ndarray
+    """Solution epochs compared [s]."""
+    de: np.ndarray
+    dn: np.ndarray
+    du: np.ndarray | None
+    index: np.ndarray
+    """Indices of the compared epochs in the solution."""
+    n_skipped: int
+    """Solution epochs without a reference (outside its span or in a gap)."""
+
+    @property
+    def delta2d(self) -> np.ndarray:
+        return np.hypot(self.de, self.dn)
+
+    @property
+    def delta3d(self) -> np.ndarray | None:
+        return None if self.du is None else np.sqrt(self.de**2 + self.dn**2 + self.du**2)
+
+    def metrics(self) -> dict[str, float | int]:
+        """The metrics of the module docstring."""
+        out = error_metrics(self.delta2d, "delta2d")
+        out["n_skipped"] = int(self.n_skipped)
+        if self.du is not None:
+            m3 = error_metrics(self.delta3d, "delta3d")
+            m3.pop("n_epochs")
+            out.update(m3)
+        return out
+
+
+def error_metrics(d: np.ndarray, prefix: str = "delta2d") -> dict[str, float | int]:
+    """Mean, std (ddof 1), RMSE, median, 95th percentile, max of distances ``d`` [m]."""
+    d = np.asarray(d, dtype=float)
+    d = d[np.isfinite(d)]
+    n = int(d.size)
+    if n == 0:
+        vals = dict.fromkeys(("mean", "std", "rmse", "median", "p95", "max"), float("nan"))
+    else:
+        vals = {
+            "mean": float(d.mean()),
+            "std": float(d.std(ddof=1)) if n > 1 else float("nan"),
+            "rmse": float(np.sqrt(np.mean(d * d))),
+            "median": float(np.median(d)),
+            "p95": float(np.percentile(d, 95)),
+            "max": float(d.max()),
+        }
+    out: dict[str, float | int] = {f"{prefix}_{k}": v for k, v in vals.items()}
+    out["n_epochs"] = n
+    return out
+
+
+def _heading_for(solution: Trajectory, reference: Trajectory, idx: np.ndarray,
+                 t_ref: np.ndarray) -> np.ndarray:
+    if solution.heading is not None:
+        return solution.heading[idx]
+    if reference.heading is not None:
+        return reference.interpolate(t_ref).heading
+    th = reference.heading_from_track()
+    return np.arctan2(np.interp(t_ref, reference.t, np.sin(th)),
+                      np.interp(t_ref, reference.t, np.cos(th)))
+
+
+def compare(
+    solution: Trajectory,
+    reference: Trajectory,
+    *,
+    lever_arm=(0.0, 0.0),
+    time_offset: float = 0.0,
+    max_gap: float | None = None,
+) -> Comparison:
+    """Differences of ``solution`` to ``reference`` (module docstring).
+
+    ``lever_arm``: body-frame (forward, left) [m] from the solution's point to the reference's
+    point, rotated by the solution's heading (else the reference's, else the reference's track
+    direction). ``time_offset`` [s]: reference time = solution time + offset. ``max_gap`` [s]:
+    longest reference gap interpolated over (default 10 x its median sampling interval).
+    """
+    if len(reference) < 2:
+        raise InputError(f"reference {reference.name}: needs at least 2 epochs")
+    ref = reference.to_frame(solution.frame)
+    t_ref = solution.t + float(time_offset)
+    ok = ref.covers(t_ref)
+    gaps = np.diff(ref.t)
+    gap = 10.0 * float(np.median(gaps)) if max_gap is None else float(max_gap)
+    k = np.clip(np.searchsorted(ref.t, t_ref, side="right") - 1, 0, len(ref) - 2)
+    ok &= gaps[k] <= gap
+    idx = np.flatnonzero(ok)
+    if idx.size == 0:
+        raise InputError(
+            f"solution {solution.name} ({solution.t[0]:.3f} .. {solution.t[-1]:.3f} s) and "
+            f"reference {reference.name} ({reference.t[0]:.3f} .. {reference.t[-1]:.3f} s) "
+            "have no common epoch: do they overlap in time (time base, time_offset)?"
+        )
+    ri = ref.interpolate(t_ref[idx])
+    la = np.asarray(lever_arm, dtype=float).ravel()[:2]
+    e, n = solution.e[idx], solution.n[idx]
+    if np.any(la):
+        th = _heading_for(solution, ref, idx, t_ref[idx])
+        c, s = np.cos(th), np.sin(th)
+        e = e + c * la[0] - s * la[1]
+        n = n + s * la[0] + c * la[1]
+    du = None
+    if solution.u is not None and ri.u is not None:
+        du = solution.u[idx] - ri.u
+    return Comparison(t=solution.t[idx], de=e - ri.e, dn=n - ri.n, du=du, index=idx,
+                      n_skipped=int(len(solution) - idx.size))
+
+
+def evaluate(solution: Trajectory, reference: Trajectory, **kwargs) -> dict[str, float | int]:
+    """:func:`compare` then :meth:`Comparison.metrics`."""
+    return compare(solution, reference, **kwargs).metrics()
+
+
+def speed_vs_odometer(solution: Trajectory, odometer, method: str = "linear"
+                      ) -> dict[str, float | int]:
+    """Solution speed (its ``speed``, else from the track) minus the odometer speed resampled to
+    the solution's epochs [m/s]: mean, std, RMS, max |diff| over the common epochs."""
+    from tmmkit.io.odometer import resample
+
+    v = solution.speed if solution.speed is not None else solution.speed_from_track()
+    r = resample(odometer, solution.t, method)
+    m = r["inside"] & np.isfinite(v)
+    d = v[m] - r["speed"][m]
+    if d.size == 0:
+        raise InputError(f"solution {solution.name} and odometer {odometer.source}: no common "
+                         "epoch")
+    return {"speed_diff_mean": float(d.mean()),
+            "speed_diff_std": float(d.std(ddof=1)) if d.size > 1 else float("nan"),
+            "speed_diff_rms": float(np.sqrt(np.mean(d**2))),
+            "speed_diff_max_abs": float(np.max(np.abs(d))), "n_epochs": int(d.size)}
+
+
+_TABLE_COLS = (("delta2d_mean", "mean"), ("delta2d_std", "std"), ("delta2d_rmse", "RMSE"),
+               ("delta2d_median", "median"), ("delta2d_p95", "p95"), ("delta2d_max", "max"),
+               ("n_epochs", "epochs"))
+
+
+def metrics_table(rows: dict[str, dict], fmt: str = "text") -> str:
+    """A table in the style of Tab 17-19: one row per solution (e.g. ``ctra-ukf smoothed``),
+    columns the 2D-distance mean, std, RMSE, median, p95, max [m] and the epoch count.
+
+    ``fmt``: ``"text"`` (aligned, for the terminal), ``"markdown"`` or ``"html"``.
+    """
+    head = ["solution"] + [h for _, h in _TABLE_COLS]
+
+    def cell(m: dict, key: str) -> str:
+        v = m.get(key)
+        if v is None or (isinstance(v, float) and not np.isfinite(v)):
+            return "-"
+        return str(int(v)) if key == "n_epochs" else f"{v:.2f}"
+
+    body = [[name] + [cell(m, k) for k, _ in _TABLE_COLS] for name, m in rows.items()]
+    if fmt == "html":
+        th = "".join(f"<th>{_html.escape(h)}</th>" for h in head)
+        tr = "".join("<tr>" + "".join(f"<td>{_html.escape(c)}</td>" for c in r) + "</tr>"
+                     for r in body)
+        return (f'<table class="metrics"><caption>2D distance to the reference [m]</caption>'
+                f"<thead><tr>{th}</tr></thead><tbody>{tr}</tbody></table>")
+    if fmt == "markdown":
+        lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        lines += ["| " + " | ".join(r) + " |" for r in body]
+        return "\n".join(lines)
+    if fmt != "text":
+        raise InputError(f"table format must be text, markdown or html, got {fmt!r}")
+    widths = [max(len(r[j]) for r in [head, *body]) for j in range(len(head))]
+    out = ["  ".join(c.ljust(w) if j == 0 else c.rjust(w) for j, (c, w) in
+                     enumerate(zip(r, widths, strict=True))) for r in [head, *body]]
+    out.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(out)
+
+
+@dataclass
+class Evaluation:
+    """:func:`evaluate_solutions` result: per solution its :class:`Comparison`, its metrics and
+    its per-epoch 2D error [m] over all its epochs (NaN where not compared: for the map
+    colours, the GIS ``delta2d`` attribute)."""
+
+    comparisons: dict[str, Comparison]
+    metrics: dict[str, dict[str, float | int]]
+    errors: dict[str, np.ndarray]
+
+
+def per_epoch_error(c: Comparison, n: int) -> np.ndarray:
+    """The 2D error of :class:`Comparison` ``c`` spread over the solution's ``n`` epochs (NaN at
+    the skipped ones)."""
+    d = np.full(n, np.nan)
+    d[c.index] = c.delta2d
+    return d
+
+
+def evaluate_solutions(
+    solutions: dict[str, Trajectory],
+    reference: Trajectory,
+    *,
+    lever_arms: dict[str, tuple[float, float]] | None = None,
+    time_offset: float = 0.0,
+    max_gap: float | None = None,
+) -> Evaluation:
+    """:func:`compare` every solution (e.g. ``gnss``, ``gnss_robust``, ``filtered``,
+    ``smoothed``) with ``reference``; ``lever_arms``: per solution name its body-frame
+    (forward, left) [m] from the solution's point to the reference's point (default 0)."""
+    lever_arms = lever_arms or {}
+    comps, mets, errs = {}, {}, {}
+    for name, sol in solutions.items():
+        c = compare(sol, reference, lever_arm=lever_arms.get(name, (0.0, 0.0)),
+                    time_offset=time_offset, max_gap=max_gap)
+        comps[name] = c
+        mets[name] = c.metrics()
+        errs[name] = per_epoch_error(c, len(sol))
+    return Evaluation(comps, mets, errs)
+
+
+def outage_drift(c: Comparison, windows) -> dict:
+    """Drift at the end of GNSS outage windows: for each window (t0, t1) [s] the 2D error [m]
+    at the last compared epoch inside it (what the odometer bridged to) and the largest inside
+    it; ``summary`` are :func:`error_metrics` of the end drifts over the windows (their
+    distribution). Windows without a compared epoch are left out and counted."""
+    w = np.asarray(windows, dtype=float).reshape(-1, 2)
+    if np.any(w[:, 1] <= w[:, 0]):
+        raise InputError("outage windows must be (start, end) with end > start [s]")
+    d = c.delta2d
+    inside = (c.t[None, :] >= w[:, :1]) & (c.t[None, :] <= w[:, 1:])
+    has = inside.any(axis=1)
+    last = np.where(has, inside.shape[1] - 1 - np.argmax(inside[:, ::-1], axis=1), 0)
+    end = np.where(has, d[last], np.nan)
+    peak = np.where(has, np.max(np.where(inside, d[None, :], -np.inf), axis=1), np.nan)
+    return {"t0": w[:, 0], "t1": w[:, 1], "end_drift": end, "max_drift": peak,
+            "n_empty": int((~has).sum()), "summary": error_metrics(end[has], "drift_end")}

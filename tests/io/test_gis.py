@@ -1,0 +1,91 @@
+"""GIS outputs read back: GeoPackage layers and attributes (pyogrio), GeoJSON, KML, CSV; atomic."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from tmmkit.errors import InputError
+from tmmkit.io.formats import read_track
+from tmmkit.io.gis import write_all, write_geopackage
+from tmmkit.io.trajectory import LocalFrame, Trajectory
+
+pyogrio = pytest.importorskip("pyogrio", reason="pyogrio (GDAL) is the GeoPackage writer")
+from pyogrio.raw import read  # noqa: E402
+
+FRAME = LocalFrame.enu(52.5096, 13.3760, 40.0)
+
+
+def _layers():
+    t = np.arange(0.0, 50.0, 0.5)
+    e, n = 4.0 * t, 20.0 * np.sin(0.1 * t)
+    th = np.arctan2(2.0 * np.cos(0.1 * t), 4.0)
+    smoothed = Trajectory(t=t, e=e, n=n, u=np.full(t.size, 1.5), frame=FRAME,
+                          sigma_e=np.full(t.size, 0.8), sigma_n=np.full(t.size, 0.9),
+                          speed=np.hypot(4.0, 2.0 * np.cos(0.1 * t)), heading=th,
+                          attrs={"prob_ctra": np.linspace(0.2, 0.9, t.size),
+                                 "prob_cv": np.linspace(0.8, 0.1, t.size)}, name="smoothed")
+    ref = Trajectory(t=t, e=e + 0.3, n=n - 0.4, frame=FRAME, name="reference")
+    d = np.full(t.size, 0.5)
+    d[:3] = np.nan
+    return {"smoothed": smoothed, "reference": ref}, {"smoothed": d}
+
+
+def test_geopackage_layers_and_attributes(tmp_path):
+    layers, errors = _layers()
+    paths = write_all(tmp_path, layers, errors)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "trajectory.csv", "trajectory.geojson", "trajectory.gpkg", "trajectory.kml"]
+    names = {tuple(x) for x in pyogrio.list_layers(paths["gpkg"])}
+    assert names == {("smoothed_points", "Point"), ("smoothed_line", "LineString"),
+                     ("reference_points", "Point"), ("reference_line", "LineString")}
+    meta, _, geom, fields = read(paths["gpkg"], layer="smoothed_points")
+    assert meta["crs"] == "EPSG:4326"
+    cols = dict(zip(meta["fields"], fields, strict=True))
+    sm = layers["smoothed"]
+    np.testing.assert_array_equal(cols["time"], sm.t)
+    np.testing.assert_allclose(cols["speed"], sm.speed)
+    np.testing.assert_allclose(cols["prob_ctra"], sm.attrs["prob_ctra"])
+    np.testing.assert_allclose(cols["course_deg"], np.mod(90 - np.degrees(sm.heading), 360))
+    assert np.isnan(cols["delta2d"][:3]).all() and np.all(cols["delta2d"][3:] == 0.5)
+    import shapely
+
+    pts = shapely.from_wkb(geom)
+    lat, lon, _ = sm.latlon()
+    np.testing.assert_allclose(shapely.get_x(pts), lon, atol=1e-12)
+    np.testing.assert_allclose(shapely.get_y(pts), lat, atol=1e-12)
+    meta, _, geom, fields = read(paths["gpkg"], layer="smoothed_line")
+    line = shapely.from_wkb(geom)[0]
+    assert shapely.get_num_points(line) == len(sm)
+    length = dict(zip(meta["fields"], fields, strict=True))["length_m"][0]
+    assert length == pytest.approx(np.sum(np.hypot(np.diff(sm.e), np.diff(sm.n))), rel=1e-12)
+
+
+def test_geojson_kml_and_csv_read_back(tmp_path):
+    layers, errors = _layers()
+    paths = write_all(tmp_path, layers, errors)
+    doc = json.loads(paths["geojson"].read_text())
+    kinds = [(f["properties"]["layer"], f["geometry"]["type"]) for f in doc["features"]]
+    assert kinds.count(("smoothed", "Point")) == 100 and kinds.count(("reference", "LineString"))
+    first = next(f for f in doc["features"] if f["geometry"]["type"] == "Point")
+    assert first["properties"]["delta2d"] is None and first["properties"]["time"] == 0.0
+    meta, _, geom, fields = read(paths["kml"], layer="smoothed_points")
+    assert len(geom) == 100
+    kml_time = dict(zip(meta["fields"], fields, strict=True))["time"]
+    np.testing.assert_allclose(np.asarray(kml_time, dtype=float), layers["smoothed"].t)
+    back = read_track(paths["csv"], frame=FRAME)
+    sm = layers["smoothed"]
+    np.testing.assert_allclose(back.e, sm.e, atol=2e-5)
+    np.testing.assert_allclose(back.n, sm.n, atol=2e-5)
+    np.testing.assert_allclose(back.sigma_n, sm.sigma_n, atol=1e-4)
+
+
+def test_failed_write_leaves_nothing(tmp_path):
+    layers, _ = _layers()
+    with pytest.raises(InputError, match="delta2d has shape"):
+        write_geopackage(tmp_path / "t.gpkg", layers, {"reference": np.zeros(3)})
+    with pytest.raises(InputError, match="layer name"):
+        write_all(tmp_path, {"bad name": layers["reference"]})
+    assert list(tmp_path.iterdir()) == []
