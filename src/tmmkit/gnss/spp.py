@@ -141,27 +141,56 @@ def _sat_geometry(ep: Epochs, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return pred, A
 
 
-Prior = tuple[np.ndarray, np.ndarray, float] | None
-"""A pseudo-observation per epoch: row g (E, u), misclosure (E,), weight [1/m^2]."""
+Prior = tuple[np.ndarray, np.ndarray, np.ndarray] | None
+"""Pseudo-observations per epoch: rows G (E, r, u), misclosures d (E, r), weights (E, r)."""
 
 
-def _height_prior(x: np.ndarray, height: float | None, sigma_height: float) -> Prior:
-    """Height aiding: h(x) = ``height`` [m, ellipsoidal] with sigma ``sigma_height`` [m].
+def _priors(
+    x: np.ndarray,
+    height: float | None,
+    sigma_height: float,
+    horizontal: tuple[np.ndarray, np.ndarray] | None = None,
+) -> Prior:
+    """Height aiding and a horizontal position prior as pseudo-observations.
 
-    The row is the ellipsoid normal (cos lat cos lon, cos lat sin lon, sin lat) at x.
+    - height: h(x) = ``height`` [m, ellipsoidal] with sigma ``sigma_height`` [m]; the row is the
+      ellipsoid normal (cos lat cos lon, cos lat sin lon, sin lat);
+    - horizontal: ``(ecef (E, 3), sigma (E,))``, the east and north components of the position
+      equal those of a predicted position (e.g. a filtered / smoothed trajectory) with sigma [m]
+      per axis; rows are the local east and north unit vectors. NaN rows are left out.
     """
-    if height is None:
+    if height is None and horizontal is None:
         return None
     from tmmkit.frames.geodetic import ecef_to_geodetic
 
     lat, lon, h = ecef_to_geodetic(x[:, :3])
     la, lo = np.radians(lat), np.radians(lon)
-    g = np.zeros_like(x)
-    g[:, 0] = np.cos(la) * np.cos(lo)
-    g[:, 1] = np.cos(la) * np.sin(lo)
-    g[:, 2] = np.sin(la)
-    bad = ~np.isfinite(h)
-    return np.where(bad[:, None], 0.0, g), np.where(bad, 0.0, height - h), 1.0 / sigma_height**2
+    E, u = x.shape
+    rows, mis, wts = [], [], []
+    if height is not None:
+        g = np.zeros((E, u))
+        g[:, 0], g[:, 1], g[:, 2] = np.cos(la) * np.cos(lo), np.cos(la) * np.sin(lo), np.sin(la)
+        rows.append(g)
+        mis.append(height - h)
+        wts.append(np.full(E, 1.0 / sigma_height**2))
+    if horizontal is not None:
+        ref, sig = horizontal
+        ge = np.zeros((E, u))
+        ge[:, 0], ge[:, 1] = -np.sin(lo), np.cos(lo)
+        gn = np.zeros((E, u))
+        gn[:, 0] = -np.sin(la) * np.cos(lo)
+        gn[:, 1] = -np.sin(la) * np.sin(lo)
+        gn[:, 2] = np.cos(la)
+        d = ref - x[:, :3]
+        for g in (ge, gn):
+            rows.append(g)
+            mis.append(np.einsum("ei,ei->e", g[:, :3], d))
+            wts.append(1.0 / np.asarray(sig, dtype=float) ** 2)
+    G = np.stack(rows, axis=1)
+    dd = np.stack(mis, axis=1)
+    W = np.stack(wts, axis=1)
+    bad = ~(np.isfinite(dd) & np.isfinite(W) & np.isfinite(G).all(axis=2))
+    return np.where(bad[..., None], 0.0, G), np.where(bad, 0.0, dd), np.where(bad, 0.0, W)
 
 
 def _normal_solve(
@@ -175,18 +204,20 @@ def _normal_solve(
     Aw = A * w[..., None]
     N = np.einsum("esi,esj->eij", Aw, A)
     b = np.einsum("esi,es->ei", Aw, e)
+    n_prior = 0
     if prior is not None:
-        g, dh, ph = prior
-        N = N + ph * np.einsum("ei,ej->eij", g, g)
-        b = b + ph * g * dh[:, None]
+        G, d, W = prior
+        N = N + np.einsum("eri,er,erj->eij", G, W, G)
+        b = b + np.einsum("eri,er,er->ei", G, W, d)
+        n_prior = (W > 0).sum(axis=1)
     used_col = np.einsum("esi->ei", (A != 0) & (w[..., None] > 0))
     absent = used_col[:, 3:] == 0
     diag = N[:, 3:, 3:].diagonal(axis1=1, axis2=2).copy()
     diag[absent] += 1.0
     idx = np.arange(3, A.shape[-1])
     N[:, idx, idx] = diag
-    n_obs = (w > 0).sum(axis=1)
-    n_unk = 3 + (~absent).sum(axis=1) - (prior is not None)
+    n_obs = (w > 0).sum(axis=1) + n_prior
+    n_unk = 3 + (~absent).sum(axis=1)
     ok = n_obs >= n_unk
     cond = np.linalg.cond(np.where(ok[:, None, None], N, np.eye(N.shape[-1])))
     ok &= np.isfinite(cond) & (cond < 1e12)
@@ -204,13 +235,14 @@ def _gauss_newton(
     tol: float = 1e-4,
     height: float | None = None,
     sigma_height: float = 1.0,
+    horizontal: tuple[np.ndarray, np.ndarray] | None = None,
 ):
     x = x0.copy()
     ok = np.ones(x.shape[0], dtype=bool)
     for k in range(max_iter):
         pred, A = _sat_geometry(ep, x)
         # The height prior needs a position: it joins once the first iterations left the centre.
-        prior = _height_prior(x, height, sigma_height) if k >= 3 else None
+        prior = _priors(x, height, sigma_height, horizontal) if k >= 3 else None
         dx, Ninv, ok = _normal_solve(A, np.where(ep.valid, ep.rho - pred, 0.0), w, prior)
         x += dx
         if np.all(np.abs(dx[ok]) < tol):
@@ -338,12 +370,16 @@ def single_point_positioning(
     sigma_height: float = 2.0,
     min_cn0: float | None = None,
     elevation_mask: float | None = None,
+    prior: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> SPPResult:
     """Position fixes for all epochs with ``method`` in :data:`METHODS` (see the module doc).
 
     ``min_cn0`` [dB-Hz] and ``elevation_mask`` [deg] drop weak or low satellites before the fit;
     ``height`` [m, ellipsoidal] adds a height pseudo-observation with ``sigma_height`` [m]
-    (height aiding, for a drive whose height is known, e.g. from a terrain model).
+    (height aiding, for a drive whose height is known, e.g. from a terrain model); ``prior``
+    = (ECEF positions (E, 3) [m], sigma (E,) [m]) adds the east and north of a predicted
+    position (filter-aided fault exclusion: satellites inconsistent with the predicted
+    trajectory lose their weight); NaN rows are ignored.
     """
     if min_cn0 is not None or elevation_mask is not None:
         keep = ep.valid.copy()
@@ -360,7 +396,7 @@ def single_point_positioning(
     E, _S = ep.rho.shape
     x0 = np.zeros((E, 3 + ep.n_clocks))
     x, e, A, Ninv, ok = _gauss_newton(
-        ep, p, x0, max_iter=20, height=height, sigma_height=sigma_height
+        ep, p, x0, max_iter=20, height=height, sigma_height=sigma_height, horizontal=prior
     )
     factor = np.where(ep.valid, 1.0, 0.0)
     it = 0
@@ -374,15 +410,15 @@ def single_point_positioning(
             z = e * np.sqrt(p)
             s = np.maximum(_per_epoch_mad(z, ep.valid), min_scale)
             factor = np.where(ep.valid, wf(z / s[:, None]), 0.0)
-            prior = _height_prior(x, height, sigma_height)
-            dx, Ninv, ok = _normal_solve(A, e, p * factor, prior)
+            pri = _priors(x, height, sigma_height, prior)
+            dx, Ninv, ok = _normal_solve(A, e, p * factor, pri)
             x += dx
             if np.all(np.abs(dx[ok]) < 1e-3):
                 break
         pred, A = _sat_geometry(ep, x)
         e = np.where(ep.valid, ep.rho - pred, 0.0)
     elif method == "snooping":
-        factor, x, e, A, Ninv, ok, it = _snooping(ep, p, x, alpha, height, sigma_height)
+        factor, x, e, A, Ninv, ok, it = _snooping(ep, p, x, alpha, height, sigma_height, prior)
     w_final = p * factor
     used = ep.valid & (factor > 0.5)
     n_used = used.sum(axis=1)
@@ -421,6 +457,7 @@ def _snooping(
     alpha: float,
     height: float | None = None,
     sigma_height: float = 1.0,
+    horizontal: tuple[np.ndarray, np.ndarray] | None = None,
 ):
     """Iterative w-test exclusion (RAIM FDE), all epochs in parallel, one satellite per round."""
     from tmmkit.adjustment.reliability import w_test_critical
@@ -431,7 +468,8 @@ def _snooping(
     rounds = 0
     while True:
         x, e, A, Ninv, ok = _gauss_newton(
-            ep, p * factor, x, max_iter=5, height=height, sigma_height=sigma_height
+            ep, p * factor, x, max_iter=5, height=height, sigma_height=sigma_height,
+            horizontal=horizontal,
         )
         w = p * factor
         h = np.einsum("esi,eij,esj->es", A, Ninv, A)

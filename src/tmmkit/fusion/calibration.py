@@ -1,0 +1,131 @@
+"""Odometer calibration: scale factor and yaw-rate bias.
+
+Two estimators: :func:`calibrate_by_dead_reckoning` (the pipeline's: the whole drive's
+dead-reckoned path fitted to the GNSS fixes) and :func:`estimate_calibration` (from a smoothed
+trajectory, for a reference-quality trajectory or an iteration).
+
+Given the smoothed speed v_s and yaw rate omega_s at the odometer epochs, the raw odometer speed
+v_o and yaw rate w_o are modelled as
+
+    v_s = k v_o + e        (k: scale factor correction of the odometer),
+    w_o - omega_s = b + e  (b: yaw-rate bias [rad/s]),
+
+each fitted by a Huber M-estimate (:func:`tmmkit.robust.fit`, k = 1.345 on the MAD scale), so a
+wheel slip or a bad stretch does not drag the calibration. Only epochs in motion
+(v_o > ``min_speed``) enter the scale; the bias uses every epoch. Iterating filter -> smoother
+-> calibration converges to the estimate a state augmented with k and b would give (an
+expectation-maximisation view of the same problem).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from tmmkit.robust import fit
+
+
+@dataclass
+class OdometerCalibration:
+    scale: float = 1.0
+    """Multiply the raw odometer speed by this."""
+    yaw_rate_bias: float = 0.0
+    """Subtract this from the raw yaw rate [rad/s]."""
+    scale_std: float = float("nan")
+    bias_std: float = float("nan")
+    n_epochs: int = 0
+
+    def as_dict(self) -> dict:
+        return {
+            "odometer_scale": self.scale,
+            "odometer_scale_ppm": (self.scale - 1.0) * 1e6,
+            "odometer_scale_std": self.scale_std,
+            "yaw_rate_bias_rad_s": self.yaw_rate_bias,
+            "yaw_rate_bias_deg_s": float(np.degrees(self.yaw_rate_bias)),
+            "yaw_rate_bias_std_rad_s": self.bias_std,
+            "n_epochs": self.n_epochs,
+        }
+
+
+def estimate_calibration(
+    v_smooth: np.ndarray,
+    omega_smooth: np.ndarray | None,
+    v_raw: np.ndarray,
+    w_raw: np.ndarray | None,
+    *,
+    min_speed: float = 1.0,
+) -> OdometerCalibration:
+    """Robust fits of the scale (through the origin) and of the yaw-rate bias (a location)."""
+    moving = np.isfinite(v_smooth) & np.isfinite(v_raw) & (v_raw > min_speed)
+    cal = OdometerCalibration(n_epochs=int(moving.sum()))
+    if moving.sum() >= 10:
+        r = fit(v_raw[moving, None], v_smooth[moving], "huber", tuning=1.345)
+        cal.scale = float(r.params[0])
+        cal.scale_std = float(r.scale / np.sqrt(np.sum(v_raw[moving] ** 2)))
+    if omega_smooth is not None and w_raw is not None:
+        ok = np.isfinite(omega_smooth) & np.isfinite(w_raw)
+        if ok.sum() >= 10:
+            d = w_raw[ok] - omega_smooth[ok]
+            r = fit(np.ones((d.size, 1)), d, "huber", tuning=1.345)
+            cal.yaw_rate_bias = float(r.params[0])
+            cal.bias_std = float(r.scale / np.sqrt(d.size))
+    return cal
+
+
+def dead_reckoning(t: np.ndarray, v: np.ndarray, w: np.ndarray | None, p: np.ndarray) -> np.ndarray:
+    """Dead-reckoned 2D path [m] at times ``t`` from speed v [m/s] and yaw rate w [rad/s] with
+    parameters p = (e0, n0, theta0, scale, yaw-rate bias): rectangle-rule integration of
+    theta = theta0 + int (w - b), position = (e0, n0) + int k v (cos theta, sin theta)."""
+    e0, n0, th0, k, b = p
+    dt = np.diff(t, prepend=t[0])
+    ww = np.zeros_like(v) if w is None else w
+    th = th0 + np.cumsum((ww - b) * dt)
+    return np.column_stack([e0 + np.cumsum(k * v * np.cos(th) * dt), n0 + np.cumsum(k * v * np.sin(th) * dt)])
+
+
+def calibrate_by_dead_reckoning(
+    fixes_t: np.ndarray,
+    fixes_en: np.ndarray,
+    odo_t: np.ndarray,
+    v: np.ndarray,
+    w: np.ndarray | None,
+    *,
+    theta0: float,
+    scale_prior_sigma: float = 0.01,
+    robust_scale: float = 10.0,
+) -> OdometerCalibration:
+    """Odometer scale and yaw-rate bias from the whole drive at once: the dead-reckoned path
+    (:func:`dead_reckoning`) is fitted to the GNSS fixes by robust nonlinear least squares
+    (scipy's ``least_squares`` with the soft-L1 loss, ``robust_scale`` [m] = where it turns from
+    quadratic to linear), unknowns (e0, n0, theta0, k, b), with a prior k ~ N(1,
+    ``scale_prior_sigma``^2) that keeps the scale sensible when GNSS biases are larger than what
+    a scale error does. Returns k and b with the standard deviations of the fit."""
+    from scipy.optimize import least_squares
+
+    G = np.column_stack([np.interp(odo_t, fixes_t, fixes_en[:, 0], left=np.nan, right=np.nan),
+                         np.interp(odo_t, fixes_t, fixes_en[:, 1], left=np.nan, right=np.nan)])
+    ok = np.isfinite(G).all(axis=1)
+    if ok.sum() < 20:
+        return OdometerCalibration()
+    sp = robust_scale / scale_prior_sigma
+
+    def residuals(p):
+        r = (dead_reckoning(odo_t, v, w, p) - G)[ok].ravel()
+        return np.append(r, sp * (p[3] - 1.0))
+
+    i0 = int(np.flatnonzero(ok)[0])
+    p0 = np.array([G[i0, 0], G[i0, 1], theta0, 1.0, 0.0])
+    sol = least_squares(residuals, p0, loss="soft_l1", f_scale=robust_scale, x_scale=[10, 10, 0.1, 0.01, 1e-3])
+    if not sol.success:
+        return OdometerCalibration()
+    J = sol.jac
+    dof = max(J.shape[0] - J.shape[1], 1)
+    s2 = 2.0 * sol.cost / dof
+    try:
+        cov = np.linalg.inv(J.T @ J) * s2
+        sd = np.sqrt(np.clip(np.diag(cov), 0, None))
+    except np.linalg.LinAlgError:
+        sd = np.full(5, np.nan)
+    return OdometerCalibration(scale=float(sol.x[3]), yaw_rate_bias=float(sol.x[4]),
+                               scale_std=float(sd[3]), bias_std=float(sd[4]), n_epochs=int(ok.sum()))

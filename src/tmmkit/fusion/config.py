@@ -1,0 +1,121 @@
+"""Validated configuration of a fusion run (TOML file or command-line flags).
+
+A TOML file has the same keys as :class:`FusionConfig`, at the top level or under ``[fusion]``;
+paths are relative to the file. Unknown keys and wrong types are errors that name the key.
+"""
+
+from __future__ import annotations
+
+import os
+import tomllib
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from tmmkit.errors import InputError
+
+MODELS = ("cv", "ctrv", "act", "ctra")
+FILTERS = ("ekf", "ukf", "aukf", "srukf", "pf", "upf", "imm")
+GNSS_METHODS = ("ls", "huber", "hampel", "bisquare", "snooping")
+
+
+class FusionConfig(BaseModel):
+    """Everything a fusion run needs. Units: m, s, rad (angles in configuration: degrees)."""
+
+    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+    gnss: Path | None = Field(None, description="GNSS file: smartLoc (pseudoranges), CSV, NMEA, GPX.")
+    odometer: Path | None = Field(None, description="Odometer file: smartLoc (odom3) or CSV.")
+    reference: Path | None = Field(None, description="Reference trajectory (any track format).")
+    gnss_format: str | None = None
+    odometer_format: str | None = None
+    reference_format: str | None = None
+    crs: str = Field("local", description="'local' (ENU at the first fix) or an EPSG code.")
+    out: Path | None = None
+
+    model: Literal["cv", "ctrv", "act", "ctra"] = "ctra"
+    filter: Literal["ekf", "ukf", "aukf", "srukf", "pf", "upf", "imm"] = "ukf"
+    smooth: bool = True
+    imm_models: list[Literal["cv", "ctrv", "act", "ctra"]] = ["ctrv", "ctra"]
+    imm_switch: float = Field(0.02, gt=0, lt=1, description="IMM probability of switching per step.")
+    n_particles: int = Field(2000, ge=10)
+    seed: int = 0
+
+    gnss_method: Literal["ls", "huber", "hampel", "bisquare", "snooping"] = "hampel"
+    gnss_weighting: Literal["given", "elevation", "cn0"] = "cn0"
+    gnss_min_cn0: float | None = 30.0
+    gnss_sigma: float | None = Field(
+        None, gt=0, description="Fixed GNSS sigma per axis [m]; None: from the fix covariance."
+    )
+    gnss_sigma_floor: float = Field(3.0, gt=0, description="Smallest GNSS sigma per axis [m].")
+    robust_update: Literal["none", "huber", "gate", "huber+gate"] = "huber"
+    huber_k: float = Field(1.5, gt=0)
+    gate_probability: float = Field(0.9999, gt=0, lt=1)
+
+    use_speed: bool = True
+    use_yaw_rate: bool = True
+    sigma_speed: float | None = Field(None, gt=0, description="[m/s]; None: from the data or 0.1.")
+    sigma_yaw_rate: float | None = Field(None, gt=0, description="[rad/s]; None: data or 0.01.")
+    calibrate: bool = Field(True, description="Estimate the yaw-rate bias (and the scale if asked).")
+    calibrate_scale: bool = Field(
+        False, description="Also apply the odometer scale estimated from GNSS (see docs/fusion.md)."
+    )
+    odometer_scale: float = Field(1.0, gt=0, description="Known odometer scale correction.")
+    zero_velocity: float = Field(0.05, ge=0, description="Speed [m/s] below which the car stands.")
+    resample: Literal["none", "cubic", "linear"] = Field(
+        "none", description="'none': every measurement at its own time; else odometer to GNSS epochs."
+    )
+
+    sigma_accel: float = Field(1.0, gt=0, description="[m/s^2/sqrt(Hz)] CV, CTRV, ACT.")
+    sigma_jerk: float = Field(1.0, gt=0, description="[m/s^3/sqrt(Hz)] CTRA.")
+    sigma_yaw_accel: float = Field(0.3, gt=0, description="[rad/s^2/sqrt(Hz)] turning models.")
+
+    lever_gnss: tuple[float, float] = (0.0, 0.0)
+    lever_odometer: tuple[float, float] = (0.0, 0.0)
+    lever_reference: tuple[float, float] = (0.0, 0.0)
+
+    outages: list[tuple[float, float]] = Field(
+        default_factory=list, description="GNSS removed in these (start, end) windows [s]."
+    )
+    simulate_outages: int = Field(0, ge=0, description="Number of random outage windows.")
+    outage_length: float = Field(30.0, gt=0, description="Length of each simulated outage [s].")
+
+    @field_validator("outages")
+    @classmethod
+    def _windows(cls, v):
+        for a, b in v:
+            if not b > a:
+                raise ValueError(f"an outage window must have end > start, got ({a}, {b})")
+        return v
+
+
+def _errors(e: ValidationError, where: str) -> str:
+    first = e.errors()[0]
+    key = ".".join(str(p) for p in first["loc"]) or "(top level)"
+    return f"{where}: {key}: {first['msg']}"
+
+
+def make_config(where: str = "options", **values) -> FusionConfig:
+    """A :class:`FusionConfig` from keyword values (None values are left at their default)."""
+    try:
+        return FusionConfig(**{k: v for k, v in values.items() if v is not None})
+    except ValidationError as e:
+        raise InputError(_errors(e, where)) from None
+
+
+def load_config(path: str | os.PathLike[str], **overrides) -> FusionConfig:
+    """Read a TOML configuration; ``overrides`` (not None) win over the file."""
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"{p}: no such configuration file")
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(f"{p}: not valid TOML ({e})") from None
+    data = data.get("fusion", data)
+    for key in ("gnss", "odometer", "reference", "out"):
+        if isinstance(data.get(key), str):
+            data[key] = str((p.parent / data[key]).resolve()) if not os.path.isabs(data[key]) else data[key]
+    data.update({k: v for k, v in overrides.items() if v is not None})
+    return make_config(str(p), **data)

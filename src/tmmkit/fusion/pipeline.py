@@ -1,0 +1,323 @@
+"""The fusion pipeline: GNSS fixes + odometer -> filtered and smoothed trajectory.
+
+Data flow: :func:`tmmkit.fusion.inputs.load_inputs` (readers, robust SPP) -> measurement streams
+(GNSS positions with their sigmas, odometer speed and yaw rate, zero-velocity / zero-rate at
+stops) -> a filter of :mod:`tmmkit.filters` over a motion model of :mod:`tmmkit.motion` ->
+smoother, after an odometer calibration (scale, yaw-rate bias) by a robust fit of the
+dead-reckoned path to the fixes -> evaluation against the reference (:mod:`tmmkit.fusion.evaluate`).
+
+Every measurement is fed at its own time stamp (``resample="none"``, the default: no
+interpolation error, no information lost); ``resample="cubic"`` (the thesis's choice) or
+``"linear"`` resamples the odometer to the GNSS epochs instead.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tmmkit import motion
+from tmmkit.errors import InputError
+from tmmkit.filters import EKF, UKF, MeasurementSequence, smooth
+from tmmkit.filters.result import FilterResult
+from tmmkit.fusion.calibration import OdometerCalibration, calibrate_by_dead_reckoning
+from tmmkit.fusion.config import FusionConfig
+from tmmkit.fusion.evaluate import Evaluation, evaluate_solutions, outage_drift
+from tmmkit.fusion.inputs import FusionInputs, load_inputs
+from tmmkit.io.odometer import OdometerSeries, resample
+from tmmkit.io.trajectory import LocalFrame, Trajectory
+
+SIGMA_ZUPT = 0.01
+"""Sigma of the zero-velocity pseudo-measurement at stops [m/s]."""
+SIGMA_ZARU = 0.002
+"""Sigma of the zero-yaw-rate pseudo-measurement at stops [rad/s]."""
+INIT_WINDOW = 30.0
+"""Seconds of data used to find the initial heading and position."""
+
+Progress = Callable[[str], None]
+
+
+@dataclass
+class FusionRun:
+    """Everything a fusion run produced."""
+
+    config: FusionConfig
+    inputs: FusionInputs
+    solutions: dict[str, Trajectory]
+    evaluation: Evaluation | None
+    calibration: OdometerCalibration
+    result: FilterResult
+    outages: np.ndarray
+    outage_drift: dict | None = None
+    info: dict = field(default_factory=dict)
+
+
+def densities(cfg: FusionConfig, m: motion.MotionModel) -> dict[str, float]:
+    """The spectral densities the model takes, from the configuration."""
+    return {name: getattr(cfg, name) for name in m.density_names}
+
+
+def make_filter(cfg: FusionConfig, m: motion.MotionModel):
+    """The filter named by ``cfg.filter`` for motion model ``m`` (robust update as configured)."""
+    gate = cfg.gate_probability if "gate" in cfg.robust_update else None
+    hk = cfg.huber_k if "huber" in cfg.robust_update else None
+    Q = m.noise(**densities(cfg, m))
+    if cfg.filter == "ekf":
+        return EKF(m, Q, gate=gate, huber_k=hk)
+    if cfg.filter == "ukf":
+        return UKF(m, Q, gate=gate, huber_k=hk)
+    if cfg.filter == "aukf":
+        from tmmkit.filters.augmented import AugmentedUKF
+
+        return AugmentedUKF(m, densities(cfg, m), gate=gate, huber_k=hk)
+    if cfg.filter == "srukf":
+        from tmmkit.filters.srukf import SquareRootUKF
+
+        return SquareRootUKF(m, Q, gate=gate, huber_k=hk)
+    if cfg.filter == "pf":
+        from tmmkit.filters.particle import ParticleFilter
+
+        return ParticleFilter(m, Q, n_particles=cfg.n_particles, seed=cfg.seed)
+    if cfg.filter == "upf":
+        from tmmkit.filters.upf import UnscentedParticleFilter
+
+        return UnscentedParticleFilter(m, Q, n_particles=max(50, cfg.n_particles // 10), seed=cfg.seed)
+    if cfg.filter == "imm":
+        from tmmkit.filters.imm import IMM
+
+        models = [motion.model(name) for name in cfg.imm_models]
+        bank = [UKF(mi, mi.noise(**densities(cfg, mi)), gate=gate, huber_k=hk) for mi in models]
+        M = len(bank)
+        Pi = np.full((M, M), cfg.imm_switch / max(M - 1, 1))
+        np.fill_diagonal(Pi, 1.0 - cfg.imm_switch)
+        return IMM(bank, Pi)
+    raise InputError(f"unknown filter {cfg.filter!r}")
+
+
+def output_model(cfg: FusionConfig) -> motion.MotionModel:
+    """The motion model of the filter's output state (the IMM's largest model)."""
+    if cfg.filter == "imm":
+        return max((motion.model(n) for n in cfg.imm_models), key=lambda m: m.dim)
+    return motion.model(cfg.model)
+
+
+def outage_windows(cfg: FusionConfig, t: np.ndarray) -> np.ndarray:
+    """The GNSS outage windows (start, end) [s]: configured ones and simulated ones (seeded,
+    uniform over the drive, not overlapping, none in the first ``INIT_WINDOW`` seconds)."""
+    w = [tuple(x) for x in cfg.outages]
+    if cfg.simulate_outages:
+        rng = np.random.default_rng(cfg.seed)
+        lo, hi = t[0] + INIT_WINDOW, t[-1] - cfg.outage_length
+        if hi <= lo:
+            raise InputError(
+                f"the drive ({t[-1] - t[0]:.0f} s) is too short for {cfg.outage_length:.0f} s outages"
+            )
+        slots = np.arange(lo, hi, cfg.outage_length * 1.5)
+        if slots.size < cfg.simulate_outages:
+            raise InputError(
+                f"only {slots.size} non-overlapping {cfg.outage_length:.0f} s outages fit in the drive"
+            )
+        for s in np.sort(rng.choice(slots, cfg.simulate_outages, replace=False)):
+            w.append((float(s), float(s + cfg.outage_length)))
+    return np.asarray(w, dtype=float).reshape(-1, 2)
+
+
+def outside(t: np.ndarray, windows: np.ndarray) -> np.ndarray:
+    """Mask of the times outside every (start, end) window."""
+    keep = np.ones(t.size, dtype=bool)
+    for a, b in windows:
+        keep &= ~((t >= a) & (t <= b))
+    return keep
+
+
+def _gnss_stream(cfg: FusionConfig, m, fixes: Trajectory, outages: np.ndarray):
+    keep = outside(fixes.t, outages)
+    if keep.sum() < 2:
+        raise InputError("fewer than 2 GNSS fixes left outside the outage windows")
+    f = fixes.take(keep)
+    if cfg.gnss_sigma is not None:
+        se = sn = np.full(len(f), cfg.gnss_sigma)
+    else:
+        se = f.sigma_e if f.sigma_e is not None else np.full(len(f), 5.0)
+        sn = f.sigma_n if f.sigma_n is not None else np.full(len(f), 5.0)
+    se = np.maximum(np.nan_to_num(se, nan=30.0), cfg.gnss_sigma_floor)
+    sn = np.maximum(np.nan_to_num(sn, nan=30.0), cfg.gnss_sigma_floor)
+    R = np.zeros((len(f), 2, 2))
+    R[:, 0, 0], R[:, 1, 1] = se**2, sn**2
+    pos = motion.position(m, lever_arm=cfg.lever_gnss, name="gnss")
+    return pos, (pos, f.t, np.column_stack([f.e, f.n]), R)
+
+
+def _odometer_streams(cfg, m, odo: OdometerSeries, cal: OdometerCalibration, t_gnss: np.ndarray):
+    streams = []
+    if cfg.resample != "none":
+        r = resample(odo, t_gnss, method=cfg.resample)
+        ok = np.isfinite(r["speed"])
+        t = t_gnss[ok]
+        v = r["speed"][ok]
+        w = r["yaw_rate"][ok] if r.get("yaw_rate") is not None else None
+        v_var = r["speed_var"][ok] if r.get("speed_var") is not None else None
+        w_var = r["yaw_rate_var"][ok] if r.get("yaw_rate_var") is not None else None
+    else:
+        t, v, w, v_var, w_var = odo.t, odo.speed, odo.yaw_rate, odo.speed_var, odo.yaw_rate_var
+    stop = v < cfg.zero_velocity
+    if cfg.use_speed:
+        sv = np.full(t.size, cfg.sigma_speed or 0.1) if cfg.sigma_speed or v_var is None else np.sqrt(v_var)
+        z = np.where(stop, 0.0, cal.scale * v)
+        s = np.where(stop, SIGMA_ZUPT, sv * cal.scale)
+        spd = motion.speed(m, lever_arm=cfg.lever_odometer, name="odometer speed")
+        streams.append((spd, t, z, (s**2)[:, None, None]))
+    if cfg.use_yaw_rate and w is not None and "omega" in m.state_names:
+        sw = np.full(t.size, cfg.sigma_yaw_rate or 0.01) if cfg.sigma_yaw_rate or w_var is None else np.sqrt(w_var)
+        z = np.where(stop, 0.0, w - cal.yaw_rate_bias)
+        s = np.where(stop, SIGMA_ZARU, sw)
+        yr = motion.yaw_rate(m, name="odometer yaw rate")
+        streams.append((yr, t, z, (s**2)[:, None, None]))
+    return streams
+
+
+def initial_state(cfg: FusionConfig, m, fixes: Trajectory, odo: OdometerSeries | None,
+                  cal: OdometerCalibration) -> tuple[np.ndarray, np.ndarray, float]:
+    """Prior (x0, P0) at t0 from the first ``INIT_WINDOW`` seconds.
+
+    With an odometer: the dead-reckoned path (heading 0 at t0) is fitted to the GNSS fixes by a
+    2D rotation and translation (Procrustes: least squares over the window), which gives the
+    initial heading and position. Without: the heading of the fixes' displacement.
+    """
+    t0 = float(fixes.t[0])
+    win = fixes.t <= t0 + INIT_WINDOW
+    P = np.array([fixes.e[win], fixes.n[win]]).T
+    v0 = w0 = 0.0
+    if odo is not None and odo.t.size > 2:
+        sel = (odo.t >= t0) & (odo.t <= t0 + INIT_WINDOW)
+        to = odo.t[sel]
+        vo = cal.scale * odo.speed[sel]
+        wo = (odo.yaw_rate[sel] - cal.yaw_rate_bias) if odo.yaw_rate is not None else np.zeros(to.size)
+        dt = np.diff(to, prepend=to[0])
+        th = np.cumsum(wo * dt)
+        dr = np.column_stack([np.cumsum(vo * np.cos(th) * dt), np.cumsum(vo * np.sin(th) * dt)])
+        G = np.column_stack([np.interp(to, fixes.t, fixes.e), np.interp(to, fixes.t, fixes.n)])
+        if to.size >= 3 and np.ptp(dr, axis=0).max() > 5.0:
+            a, b = dr - dr.mean(0), G - G.mean(0)
+            theta0 = float(np.arctan2(np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]), np.sum(a * b)))
+            c, s = np.cos(theta0), np.sin(theta0)
+            Rm = np.array([[c, -s], [s, c]])
+            off = G.mean(0) - dr.mean(0) @ Rm.T
+            p0 = off + (dr[0] @ Rm.T)
+        else:
+            theta0 = 0.0
+            p0 = P.mean(0)
+        v0 = float(vo[0]) if vo.size else 0.0
+        w0 = float(wo[0]) if wo.size else 0.0
+    else:
+        d = P[-1] - P[0]
+        theta0 = float(np.arctan2(d[1], d[0]))
+        p0 = P[0]
+        span = fixes.t[win][-1] - t0
+        v0 = float(np.hypot(*d) / span) if span > 0 else 0.0
+    common = np.array([p0[0], p0[1], theta0, v0, 0.0, w0])
+    x0 = m.from_common(common)
+    var = {"x": 10.0**2, "y": 10.0**2, "theta": np.radians(5.0) ** 2, "v": 0.5**2, "a": 0.5**2,
+           "omega": 0.05**2, "vx": 1.0**2, "vy": 1.0**2}
+    P0 = np.diag([var[n] for n in m.state_names])
+    return x0, P0, t0
+
+
+def trajectory_from(res: FilterResult, m, frame: LocalFrame, smoothed: bool, name: str) -> Trajectory:
+    """States at each distinct event time (the last event of that time) as a trajectory."""
+    X = res.x_smooth if smoothed else res.x
+    P = res.P_smooth if smoothed else res.P
+    t = res.t
+    last = np.r_[np.diff(t) > 1e-6, True]
+    X, P, t = X[last], P[last], t[last]
+    c = m.to_common(X)
+    ix, iy = m.state_names.index("x"), m.state_names.index("y")
+    if "vx" in m.state_names:
+        vx, vy = X[:, m.state_names.index("vx")], X[:, m.state_names.index("vy")]
+        spd, hdg = np.hypot(vx, vy), np.arctan2(vy, vx)
+    else:
+        spd, hdg = c[:, 3], c[:, 2]
+    tr = Trajectory(t=t, e=X[:, ix], n=X[:, iy], frame=frame, sigma_e=np.sqrt(P[:, ix, ix]),
+                    sigma_n=np.sqrt(P[:, iy, iy]), speed=spd,
+                    heading=np.arctan2(np.sin(hdg), np.cos(hdg)), name=name)
+    probs = res.mode_probabilities_smooth if smoothed else res.mode_probabilities
+    if probs is not None:
+        names = res.extras.get("model_names") or [f"model{j}" for j in range(probs.shape[1])]
+        for j, nm in enumerate(names):
+            tr.attrs[f"prob_{nm}"] = probs[last, j]
+    if "omega" in m.state_names:
+        tr.attrs["yaw_rate"] = c[:, 5]
+    return tr
+
+
+def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun:
+    """Run the whole pipeline of the module docstring for ``cfg``."""
+    say = progress or (lambda _msg: None)
+    t_start = time.perf_counter()
+    say("reading inputs and computing GNSS fixes")
+    inputs = load_inputs(cfg)
+    fixes = inputs.fixes
+    m = output_model(cfg)
+    odo = inputs.odometer
+    outages = outage_windows(cfg, fixes.t)
+    cal = OdometerCalibration(scale=cfg.odometer_scale)
+    estimated = None
+    if cfg.calibrate and odo is not None:
+        say("calibrating the odometer (scale, yaw-rate bias) against the GNSS fixes")
+        x0, _, _ = initial_state(cfg, m, fixes, odo, cal)
+        theta0 = float(m.to_common(x0)[2])
+        keep = outside(fixes.t, outages)
+        estimated = calibrate_by_dead_reckoning(
+            fixes.t[keep], np.column_stack([fixes.e, fixes.n])[keep], odo.t,
+            cfg.odometer_scale * odo.speed, odo.yaw_rate, theta0=theta0,
+        )
+        # The yaw-rate bias is well determined by the drive's shape; the scale is not when the
+        # fixes carry biases of tens of metres over minutes (urban canyon): applied on request.
+        scale = cfg.odometer_scale * (estimated.scale if cfg.calibrate_scale else 1.0)
+        cal = OdometerCalibration(scale=scale, yaw_rate_bias=estimated.yaw_rate_bias,
+                                  scale_std=estimated.scale_std, bias_std=estimated.bias_std,
+                                  n_epochs=estimated.n_epochs)
+    say(f"filtering ({cfg.model if cfg.filter != 'imm' else '+'.join(cfg.imm_models)} {cfg.filter})")
+    _, gstream = _gnss_stream(cfg, m, fixes, outages)
+    streams = [gstream]
+    if odo is not None:
+        streams += _odometer_streams(cfg, m, odo, cal, fixes.t)
+    seq = MeasurementSequence.from_streams(streams)
+    x0, P0, t0 = initial_state(cfg, m, fixes, odo, cal)
+    res = make_filter(cfg, m).run(seq, x0, P0, t0)
+    if cfg.smooth:
+        say("smoothing")
+        res = smooth(res)
+    solutions: dict[str, Trajectory] = {"gnss": inputs.gnss}
+    if inputs.gnss_robust is not None:
+        solutions["gnss_robust"] = inputs.gnss_robust
+    solutions["filtered"] = trajectory_from(res, m, inputs.frame, False, "filtered")
+    if cfg.smooth:
+        solutions["smoothed"] = trajectory_from(res, m, inputs.frame, True, "smoothed")
+    evaluation = drift = None
+    if inputs.reference is not None:
+        say("evaluating against the reference")
+        lev_ref = np.asarray(cfg.lever_reference)
+        levers = {"filtered": tuple(lev_ref), "smoothed": tuple(lev_ref),
+                  "gnss": tuple(lev_ref - np.asarray(cfg.lever_gnss)),
+                  "gnss_robust": tuple(lev_ref - np.asarray(cfg.lever_gnss))}
+        evaluation = evaluate_solutions(solutions, inputs.reference, lever_arms=levers)
+        if outages.size:
+            key = "smoothed" if cfg.smooth else "filtered"
+            drift = {k: outage_drift(evaluation.comparisons[k], outages) for k in ("filtered", key)}
+    info = {
+        "seconds": time.perf_counter() - t_start,
+        "model": m.name,
+        "filter": cfg.filter,
+        "feeding": "every measurement at its own time" if cfg.resample == "none"
+        else f"odometer resampled to the GNSS epochs ({cfg.resample})",
+        "n_events": int(res.t.size),
+        "repairs": len(res.repairs),
+        "calibration_estimate": None if estimated is None else estimated.as_dict(),
+        "n_gated": int((res.status == 2).sum()),
+        "n_downweighted": int((res.status == 3).sum()),
+    }
+    return FusionRun(cfg, inputs, solutions, evaluation, cal, res, outages, drift, info)
