@@ -1,27 +1,38 @@
 """``tmmkit demo``: the main job on bundled real data.
 
-For now (robust suite): every method on the five cases of the thesis's levelling network
-(appendix 2) and on Brownlee's stack loss data, printed as tables.
+1. the Berlin Potsdamer Platz drive (smartLoc, TU Chemnitz, CC BY-SA 4.0): plain and robust GNSS
+   fixes from the raw pseudoranges, fused with the odometer (CTRA UKF with robust updates and
+   smoothing), against the ground truth;
+2. the robust suite on the thesis's levelling network (appendix 2) and on Brownlee's stack loss.
 """
 
 from __future__ import annotations
 
+import inspect
+
 import click
+import numpy as np
 from rich.console import Console
 from rich.progress import Progress
 from rich.table import Table
 
 from tmmkit import data
 from tmmkit.io.tables import read_table
+from tmmkit.report import console as make_console
 from tmmkit.report.robust_tables import print_comparison
-from tmmkit.robust import METHODS, fit
+from tmmkit.robust import METHODS, fit, method_function
 
 DEMO_SEED = 1
 
 
+def _fit(A, y, method):
+    if "seed" in inspect.signature(method_function(method)).parameters:
+        return fit(A, y, method, seed=DEMO_SEED)
+    return fit(A, y, method)
+
+
 def levelling_table(console: Console) -> None:
     A, cases = data.levelling_network()
-    methods = [m for m in METHODS]
     table = Table(
         title="Levelling network (thesis appendix 2): observations flagged by each method (1-based)",
         title_justify="left",
@@ -30,40 +41,24 @@ def levelling_table(console: Console) -> None:
     for name in cases:
         table.add_column(name.replace("_", " "), justify="center")
     with Progress(console=console, transient=True) as progress:
-        task = progress.add_task("levelling network", total=len(methods) * len(cases))
-        rows = []
-        for m in methods:
+        task = progress.add_task("levelling network", total=len(METHODS) * len(cases))
+        for m in METHODS:
             cells = []
             for y in cases.values():
-                r = fit(A, y, m, seed=DEMO_SEED) if _takes_seed(m) else fit(A, y, m)
-                cells.append(" ".join(str(i + 1) for i in r.outlier_indices) or "-")
+                cells.append(" ".join(str(i + 1) for i in _fit(A, y, m).outlier_indices) or "-")
                 progress.advance(task)
-            rows.append((m, cells))
-    for m, cells in rows:
-        table.add_row(m, *cells)
+            table.add_row(m, *cells)
     console.print(table)
     console.print(
-        "expected: 1 | 1 6 | 1 6 8 | 3 6 (swapped); redundancy f = 5, so the network is a hard case.\n"
+        "planted: - | 1 | 1 6 | 1 6 8 | 3 6 (swapped); redundancy f = 5, so it is a hard case.\n"
     )
-
-
-def _takes_seed(method: str) -> bool:
-    import inspect
-
-    from tmmkit.robust import method_function
-
-    return "seed" in inspect.signature(method_function(method)).parameters
 
 
 def stackloss_table(console: Console) -> None:
     t = read_table(data.path("robust", "stackloss.csv"))
-    import numpy as np
-
     X = np.column_stack([np.ones(t.data.shape[0]), t.data[:, :-1]])
     y = t.data[:, -1]
-    results = {}
-    for m in METHODS:
-        results[m] = fit(X, y, m, seed=DEMO_SEED) if _takes_seed(m) else fit(X, y, m)
+    results = {m: _fit(X, y, m) for m in METHODS}
     print_comparison(
         results,
         ["(Intercept)", *t.columns[:-1]],
@@ -72,9 +67,48 @@ def stackloss_table(console: Console) -> None:
     )
 
 
-@click.command(epilog="Example:\n\n\b\n  tmmkit demo\n")
-def demo() -> None:
+def berlin_table(console: Console) -> None:
+    from tmmkit.cli.fuse import print_run
+    from tmmkit.fusion.config import make_config
+    from tmmkit.fusion.pipeline import run_fusion
+
+    cfg = make_config(
+        "demo",
+        gnss=data.path("berlin", "Berlin_Potsdamer_Platz_Input.txt"),
+        reference=data.path("berlin", "Berlin_Potsdamer_Platz_GT.txt"),
+        model="ctra",
+        filter="ukf",
+    )
+    steps = ["reading", "calibrating", "filtering", "smoothing", "evaluating"]
+    with Progress(console=console, transient=True) as progress:
+        task = progress.add_task("Berlin drive", total=len(steps))
+
+        def report(msg: str) -> None:
+            progress.update(task, description=msg)
+            progress.advance(task)
+
+        run = run_fusion(cfg, progress=report)
+    console.print(
+        "[bold]Berlin Potsdamer Platz (smartLoc, TU Chemnitz, CC BY-SA 4.0): "
+        "2D difference to the ground truth [m][/]"
+    )
+    print_run(console, run)
+    console.print()
+
+
+@click.command(epilog="Examples:\n\n\b\n  tmmkit demo\n  tmmkit demo --part robust\n")
+@click.option(
+    "--part",
+    type=click.Choice(["all", "trajectory", "robust"]),
+    default="all",
+    show_default=True,
+    help="Which part of the demo to run.",
+)
+def demo(part: str) -> None:
     """Run the main job on bundled real data and print the tables."""
-    console = Console(highlight=False)
-    levelling_table(console)
-    stackloss_table(console)
+    console = make_console()
+    if part in ("all", "trajectory"):
+        berlin_table(console)
+    if part in ("all", "robust"):
+        levelling_table(console)
+        stackloss_table(console)

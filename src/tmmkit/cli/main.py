@@ -8,11 +8,12 @@ traceback.
 from __future__ import annotations
 
 import sys
+import warnings
 from importlib.metadata import version
 
 import click
 
-from tmmkit.cli import demo, robust
+from tmmkit.cli import demo, fuse, photo, robust
 from tmmkit.errors import InputError, NumericalError, TmmkitError
 
 
@@ -28,6 +29,9 @@ def cli() -> None:
 
 cli.add_command(robust.robust)
 cli.add_command(demo.demo)
+cli.add_command(fuse.fuse)
+cli.add_command(fuse.odometer)
+cli.add_command(photo.photo)
 
 
 def error_exit_code(exc: BaseException) -> int:
@@ -38,8 +42,13 @@ def error_exit_code(exc: BaseException) -> int:
     return 1
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    click.echo(f"warning: {message}", err=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI and return its exit code (the console script and the tests call this)."""
+    warnings.showwarning = _one_line_warning
     try:
         rv = cli.main(args=argv, prog_name="tmmkit", standalone_mode=False)
     except click.exceptions.Exit as e:

@@ -27,7 +27,7 @@ from tmmkit.robust import fit
 
 
 @dataclass
-class OdometerCalibration:
+class OdometerCorrection:
     scale: float = 1.0
     """Multiply the raw odometer speed by this."""
     yaw_rate_bias: float = 0.0
@@ -55,10 +55,10 @@ def estimate_calibration(
     w_raw: np.ndarray | None,
     *,
     min_speed: float = 1.0,
-) -> OdometerCalibration:
+) -> OdometerCorrection:
     """Robust fits of the scale (through the origin) and of the yaw-rate bias (a location)."""
     moving = np.isfinite(v_smooth) & np.isfinite(v_raw) & (v_raw > min_speed)
-    cal = OdometerCalibration(n_epochs=int(moving.sum()))
+    cal = OdometerCorrection(n_epochs=int(moving.sum()))
     if moving.sum() >= 10:
         r = fit(v_raw[moving, None], v_smooth[moving], "huber", tuning=1.345)
         cal.scale = float(r.params[0])
@@ -81,7 +81,9 @@ def dead_reckoning(t: np.ndarray, v: np.ndarray, w: np.ndarray | None, p: np.nda
     dt = np.diff(t, prepend=t[0])
     ww = np.zeros_like(v) if w is None else w
     th = th0 + np.cumsum((ww - b) * dt)
-    return np.column_stack([e0 + np.cumsum(k * v * np.cos(th) * dt), n0 + np.cumsum(k * v * np.sin(th) * dt)])
+    return np.column_stack(
+        [e0 + np.cumsum(k * v * np.cos(th) * dt), n0 + np.cumsum(k * v * np.sin(th) * dt)]
+    )
 
 
 def calibrate_by_dead_reckoning(
@@ -94,7 +96,7 @@ def calibrate_by_dead_reckoning(
     theta0: float,
     scale_prior_sigma: float = 0.01,
     robust_scale: float = 10.0,
-) -> OdometerCalibration:
+) -> OdometerCorrection:
     """Odometer scale and yaw-rate bias from the whole drive at once: the dead-reckoned path
     (:func:`dead_reckoning`) is fitted to the GNSS fixes by robust nonlinear least squares
     (scipy's ``least_squares`` with the soft-L1 loss, ``robust_scale`` [m] = where it turns from
@@ -103,11 +105,15 @@ def calibrate_by_dead_reckoning(
     a scale error does. Returns k and b with the standard deviations of the fit."""
     from scipy.optimize import least_squares
 
-    G = np.column_stack([np.interp(odo_t, fixes_t, fixes_en[:, 0], left=np.nan, right=np.nan),
-                         np.interp(odo_t, fixes_t, fixes_en[:, 1], left=np.nan, right=np.nan)])
+    G = np.column_stack(
+        [
+            np.interp(odo_t, fixes_t, fixes_en[:, 0], left=np.nan, right=np.nan),
+            np.interp(odo_t, fixes_t, fixes_en[:, 1], left=np.nan, right=np.nan),
+        ]
+    )
     ok = np.isfinite(G).all(axis=1)
     if ok.sum() < 20:
-        return OdometerCalibration()
+        return OdometerCorrection()
     sp = robust_scale / scale_prior_sigma
 
     def residuals(p):
@@ -116,9 +122,11 @@ def calibrate_by_dead_reckoning(
 
     i0 = int(np.flatnonzero(ok)[0])
     p0 = np.array([G[i0, 0], G[i0, 1], theta0, 1.0, 0.0])
-    sol = least_squares(residuals, p0, loss="soft_l1", f_scale=robust_scale, x_scale=[10, 10, 0.1, 0.01, 1e-3])
+    sol = least_squares(
+        residuals, p0, loss="soft_l1", f_scale=robust_scale, x_scale=[10, 10, 0.1, 0.01, 1e-3]
+    )
     if not sol.success:
-        return OdometerCalibration()
+        return OdometerCorrection()
     J = sol.jac
     dof = max(J.shape[0] - J.shape[1], 1)
     s2 = 2.0 * sol.cost / dof
@@ -127,5 +135,10 @@ def calibrate_by_dead_reckoning(
         sd = np.sqrt(np.clip(np.diag(cov), 0, None))
     except np.linalg.LinAlgError:
         sd = np.full(5, np.nan)
-    return OdometerCalibration(scale=float(sol.x[3]), yaw_rate_bias=float(sol.x[4]),
-                               scale_std=float(sd[3]), bias_std=float(sd[4]), n_epochs=int(ok.sum()))
+    return OdometerCorrection(
+        scale=float(sol.x[3]),
+        yaw_rate_bias=float(sol.x[4]),
+        scale_std=float(sd[3]),
+        bias_std=float(sd[4]),
+        n_epochs=int(ok.sum()),
+    )

@@ -25,7 +25,9 @@ class FusionConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", validate_assignment=True)
 
-    gnss: Path | None = Field(None, description="GNSS file: smartLoc (pseudoranges), CSV, NMEA, GPX.")
+    gnss: Path | None = Field(
+        None, description="GNSS file: smartLoc (pseudoranges), CSV, NMEA, GPX."
+    )
     odometer: Path | None = Field(None, description="Odometer file: smartLoc (odom3) or CSV.")
     reference: Path | None = Field(None, description="Reference trajectory (any track format).")
     gnss_format: str | None = None
@@ -38,7 +40,9 @@ class FusionConfig(BaseModel):
     filter: Literal["ekf", "ukf", "aukf", "srukf", "pf", "upf", "imm"] = "ukf"
     smooth: bool = True
     imm_models: list[Literal["cv", "ctrv", "act", "ctra"]] = ["ctrv", "ctra"]
-    imm_switch: float = Field(0.02, gt=0, lt=1, description="IMM probability of switching per step.")
+    imm_switch: float = Field(
+        0.02, gt=0, lt=1, description="IMM probability of switching per step."
+    )
     n_particles: int = Field(2000, ge=10)
     seed: int = 0
 
@@ -57,14 +61,17 @@ class FusionConfig(BaseModel):
     use_yaw_rate: bool = True
     sigma_speed: float | None = Field(None, gt=0, description="[m/s]; None: from the data or 0.1.")
     sigma_yaw_rate: float | None = Field(None, gt=0, description="[rad/s]; None: data or 0.01.")
-    calibrate: bool = Field(True, description="Estimate the yaw-rate bias (and the scale if asked).")
+    calibrate: bool = Field(
+        True, description="Estimate the yaw-rate bias (and the scale if asked)."
+    )
     calibrate_scale: bool = Field(
         False, description="Also apply the odometer scale estimated from GNSS (see docs/fusion.md)."
     )
     odometer_scale: float = Field(1.0, gt=0, description="Known odometer scale correction.")
     zero_velocity: float = Field(0.05, ge=0, description="Speed [m/s] below which the car stands.")
     resample: Literal["none", "cubic", "linear"] = Field(
-        "none", description="'none': every measurement at its own time; else odometer to GNSS epochs."
+        "none",
+        description="'none': every measurement at its own time; else odometer to GNSS epochs.",
     )
 
     sigma_accel: float = Field(1.0, gt=0, description="[m/s^2/sqrt(Hz)] CV, CTRV, ACT.")
@@ -116,6 +123,8 @@ def load_config(path: str | os.PathLike[str], **overrides) -> FusionConfig:
     data = data.get("fusion", data)
     for key in ("gnss", "odometer", "reference", "out"):
         if isinstance(data.get(key), str):
-            data[key] = str((p.parent / data[key]).resolve()) if not os.path.isabs(data[key]) else data[key]
+            data[key] = (
+                str((p.parent / data[key]).resolve()) if not os.path.isabs(data[key]) else data[key]
+            )
     data.update({k: v for k, v in overrides.items() if v is not None})
     return make_config(str(p), **data)

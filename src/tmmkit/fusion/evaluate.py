@@ -24,8 +24,15 @@ import numpy as np
 from tmmkit.errors import InputError
 from tmmkit.io.trajectory import Trajectory
 
-METRIC_NAMES = ("delta2d_mean", "delta2d_std", "delta2d_rmse", "delta2d_median", "delta2d_p95",
-                "delta2d_max", "n_epochs")
+METRIC_NAMES = (
+    "delta2d_mean",
+    "delta2d_std",
+    "delta2d_rmse",
+    "delta2d_median",
+    "delta2d_p95",
+    "delta2d_max",
+    "n_epochs",
+)
 
 
 @dataclass
@@ -82,15 +89,17 @@ def error_metrics(d: np.ndarray, prefix: str = "delta2d") -> dict[str, float | i
     return out
 
 
-def _heading_for(solution: Trajectory, reference: Trajectory, idx: np.ndarray,
-                 t_ref: np.ndarray) -> np.ndarray:
+def _heading_for(
+    solution: Trajectory, reference: Trajectory, idx: np.ndarray, t_ref: np.ndarray
+) -> np.ndarray:
     if solution.heading is not None:
         return solution.heading[idx]
     if reference.heading is not None:
         return reference.interpolate(t_ref).heading
     th = reference.heading_from_track()
-    return np.arctan2(np.interp(t_ref, reference.t, np.sin(th)),
-                      np.interp(t_ref, reference.t, np.cos(th)))
+    return np.arctan2(
+        np.interp(t_ref, reference.t, np.sin(th)), np.interp(t_ref, reference.t, np.cos(th))
+    )
 
 
 def compare(
@@ -135,8 +144,14 @@ def compare(
     du = None
     if solution.u is not None and ri.u is not None:
         du = solution.u[idx] - ri.u
-    return Comparison(t=solution.t[idx], de=e - ri.e, dn=n - ri.n, du=du, index=idx,
-                      n_skipped=int(len(solution) - idx.size))
+    return Comparison(
+        t=solution.t[idx],
+        de=e - ri.e,
+        dn=n - ri.n,
+        du=du,
+        index=idx,
+        n_skipped=int(len(solution) - idx.size),
+    )
 
 
 def evaluate(solution: Trajectory, reference: Trajectory, **kwargs) -> dict[str, float | int]:
@@ -144,8 +159,9 @@ def evaluate(solution: Trajectory, reference: Trajectory, **kwargs) -> dict[str,
     return compare(solution, reference, **kwargs).metrics()
 
 
-def speed_vs_odometer(solution: Trajectory, odometer, method: str = "linear"
-                      ) -> dict[str, float | int]:
+def speed_vs_odometer(
+    solution: Trajectory, odometer, method: str = "linear"
+) -> dict[str, float | int]:
     """Solution speed (its ``speed``, else from the track) minus the odometer speed resampled to
     the solution's epochs [m/s]: mean, std, RMS, max |diff| over the common epochs."""
     from tmmkit.io.odometer import resample
@@ -155,17 +171,27 @@ def speed_vs_odometer(solution: Trajectory, odometer, method: str = "linear"
     m = r["inside"] & np.isfinite(v)
     d = v[m] - r["speed"][m]
     if d.size == 0:
-        raise InputError(f"solution {solution.name} and odometer {odometer.source}: no common "
-                         "epoch")
-    return {"speed_diff_mean": float(d.mean()),
-            "speed_diff_std": float(d.std(ddof=1)) if d.size > 1 else float("nan"),
-            "speed_diff_rms": float(np.sqrt(np.mean(d**2))),
-            "speed_diff_max_abs": float(np.max(np.abs(d))), "n_epochs": int(d.size)}
+        raise InputError(
+            f"solution {solution.name} and odometer {odometer.source}: no common epoch"
+        )
+    return {
+        "speed_diff_mean": float(d.mean()),
+        "speed_diff_std": float(d.std(ddof=1)) if d.size > 1 else float("nan"),
+        "speed_diff_rms": float(np.sqrt(np.mean(d**2))),
+        "speed_diff_max_abs": float(np.max(np.abs(d))),
+        "n_epochs": int(d.size),
+    }
 
 
-_TABLE_COLS = (("delta2d_mean", "mean"), ("delta2d_std", "std"), ("delta2d_rmse", "RMSE"),
-               ("delta2d_median", "median"), ("delta2d_p95", "p95"), ("delta2d_max", "max"),
-               ("n_epochs", "epochs"))
+_TABLE_COLS = (
+    ("delta2d_mean", "mean"),
+    ("delta2d_std", "std"),
+    ("delta2d_rmse", "RMSE"),
+    ("delta2d_median", "median"),
+    ("delta2d_p95", "p95"),
+    ("delta2d_max", "max"),
+    ("n_epochs", "epochs"),
+)
 
 
 def metrics_table(rows: dict[str, dict], fmt: str = "text") -> str:
@@ -185,10 +211,13 @@ def metrics_table(rows: dict[str, dict], fmt: str = "text") -> str:
     body = [[name] + [cell(m, k) for k, _ in _TABLE_COLS] for name, m in rows.items()]
     if fmt == "html":
         th = "".join(f"<th>{_html.escape(h)}</th>" for h in head)
-        tr = "".join("<tr>" + "".join(f"<td>{_html.escape(c)}</td>" for c in r) + "</tr>"
-                     for r in body)
-        return (f'<table class="metrics"><caption>2D distance to the reference [m]</caption>'
-                f"<thead><tr>{th}</tr></thead><tbody>{tr}</tbody></table>")
+        tr = "".join(
+            "<tr>" + "".join(f"<td>{_html.escape(c)}</td>" for c in r) + "</tr>" for r in body
+        )
+        return (
+            f'<table class="metrics"><caption>2D distance to the reference [m]</caption>'
+            f"<thead><tr>{th}</tr></thead><tbody>{tr}</tbody></table>"
+        )
     if fmt == "markdown":
         lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         lines += ["| " + " | ".join(r) + " |" for r in body]
@@ -196,8 +225,13 @@ def metrics_table(rows: dict[str, dict], fmt: str = "text") -> str:
     if fmt != "text":
         raise InputError(f"table format must be text, markdown or html, got {fmt!r}")
     widths = [max(len(r[j]) for r in [head, *body]) for j in range(len(head))]
-    out = ["  ".join(c.ljust(w) if j == 0 else c.rjust(w) for j, (c, w) in
-                     enumerate(zip(r, widths, strict=True))) for r in [head, *body]]
+    out = [
+        "  ".join(
+            c.ljust(w) if j == 0 else c.rjust(w)
+            for j, (c, w) in enumerate(zip(r, widths, strict=True))
+        )
+        for r in [head, *body]
+    ]
     out.insert(1, "  ".join("-" * w for w in widths))
     return "\n".join(out)
 
@@ -235,8 +269,13 @@ def evaluate_solutions(
     lever_arms = lever_arms or {}
     comps, mets, errs = {}, {}, {}
     for name, sol in solutions.items():
-        c = compare(sol, reference, lever_arm=lever_arms.get(name, (0.0, 0.0)),
-                    time_offset=time_offset, max_gap=max_gap)
+        c = compare(
+            sol,
+            reference,
+            lever_arm=lever_arms.get(name, (0.0, 0.0)),
+            time_offset=time_offset,
+            max_gap=max_gap,
+        )
         comps[name] = c
         mets[name] = c.metrics()
         errs[name] = per_epoch_error(c, len(sol))
@@ -257,5 +296,11 @@ def outage_drift(c: Comparison, windows) -> dict:
     last = np.where(has, inside.shape[1] - 1 - np.argmax(inside[:, ::-1], axis=1), 0)
     end = np.where(has, d[last], np.nan)
     peak = np.where(has, np.max(np.where(inside, d[None, :], -np.inf), axis=1), np.nan)
-    return {"t0": w[:, 0], "t1": w[:, 1], "end_drift": end, "max_drift": peak,
-            "n_empty": int((~has).sum()), "summary": error_metrics(end[has], "drift_end")}
+    return {
+        "t0": w[:, 0],
+        "t1": w[:, 1],
+        "end_drift": end,
+        "max_drift": peak,
+        "n_empty": int((~has).sum()),
+        "summary": error_metrics(end[has], "drift_end"),
+    }

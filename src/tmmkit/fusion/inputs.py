@@ -48,8 +48,14 @@ def spp_trajectory(res: SPPResult, frame: LocalFrame, name: str) -> Trajectory:
     lat, lon, _ = ecef_to_geodetic(res.ecef[ok][0])
     R = R_ecef_from_enu(float(lat), float(lon))
     C = np.einsum("ji,ejk,kl->eil", R, res.cov[ok], R)
-    tr = Trajectory.from_ecef(res.t[ok], res.ecef[ok], frame=frame, name=name,
-                              sigma_e=np.sqrt(C[:, 0, 0]), sigma_n=np.sqrt(C[:, 1, 1]))
+    tr = Trajectory.from_ecef(
+        res.t[ok],
+        res.ecef[ok],
+        frame=frame,
+        name=name,
+        sigma_e=np.sqrt(C[:, 0, 0]),
+        sigma_n=np.sqrt(C[:, 1, 1]),
+    )
     tr.attrs["n_sats"] = res.n_sats[ok].astype(float)
     tr.attrs["n_used"] = res.n_used[ok].astype(float)
     tr.attrs["hdop"] = res.dop["hdop"][ok]
@@ -81,8 +87,11 @@ def load_inputs(cfg: FusionConfig) -> FusionInputs:
         gnss = spp_trajectory(spp["ls"], frame, "gnss")
         if cfg.gnss_method != "ls":
             spp["robust"] = single_point_positioning(
-                ep, method=cfg.gnss_method, weighting=cfg.gnss_weighting,
-                min_cn0=cfg.gnss_min_cn0, seed=cfg.seed,
+                ep,
+                method=cfg.gnss_method,
+                weighting=cfg.gnss_weighting,
+                min_cn0=cfg.gnss_min_cn0,
+                seed=cfg.seed,
             )
             robust = spp_trajectory(spp["robust"], frame, "gnss_robust")
         if data.odometry is not None and cfg.odometer is None:
@@ -96,9 +105,13 @@ def load_inputs(cfg: FusionConfig) -> FusionInputs:
     if cfg.odometer is not None:
         odometer = read_odometer(cfg.odometer, format=cfg.odometer_format)
     if odometer is not None:
-        check_overlap(gnss.t, odometer.t, f"GNSS ({cfg.gnss})", f"odometer ({cfg.odometer or cfg.gnss})")
+        check_overlap(
+            gnss.t, odometer.t, f"GNSS ({cfg.gnss})", f"odometer ({cfg.odometer or cfg.gnss})"
+        )
     reference = None
     if cfg.reference is not None:
-        reference = read_track(cfg.reference, format=cfg.reference_format, frame=frame, name="reference")
+        reference = read_track(
+            cfg.reference, format=cfg.reference_format, frame=frame, name="reference"
+        )
         check_overlap(gnss.t, reference.t, f"GNSS ({cfg.gnss})", f"reference ({cfg.reference})")
     return FusionInputs(frame, gnss, robust, odometer, reference, spp)

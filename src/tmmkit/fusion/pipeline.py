@@ -23,7 +23,7 @@ from tmmkit import motion
 from tmmkit.errors import InputError
 from tmmkit.filters import EKF, UKF, MeasurementSequence, smooth
 from tmmkit.filters.result import FilterResult
-from tmmkit.fusion.calibration import OdometerCalibration, calibrate_by_dead_reckoning
+from tmmkit.fusion.calibration import OdometerCorrection, calibrate_by_dead_reckoning
 from tmmkit.fusion.config import FusionConfig
 from tmmkit.fusion.evaluate import Evaluation, evaluate_solutions, outage_drift
 from tmmkit.fusion.inputs import FusionInputs, load_inputs
@@ -48,7 +48,7 @@ class FusionRun:
     inputs: FusionInputs
     solutions: dict[str, Trajectory]
     evaluation: Evaluation | None
-    calibration: OdometerCalibration
+    calibration: OdometerCorrection
     result: FilterResult
     outages: np.ndarray
     outage_drift: dict | None = None
@@ -84,7 +84,9 @@ def make_filter(cfg: FusionConfig, m: motion.MotionModel):
     if cfg.filter == "upf":
         from tmmkit.filters.upf import UnscentedParticleFilter
 
-        return UnscentedParticleFilter(m, Q, n_particles=max(50, cfg.n_particles // 10), seed=cfg.seed)
+        return UnscentedParticleFilter(
+            m, Q, n_particles=max(50, cfg.n_particles // 10), seed=cfg.seed
+        )
     if cfg.filter == "imm":
         from tmmkit.filters.imm import IMM
 
@@ -151,7 +153,7 @@ def _gnss_stream(cfg: FusionConfig, m, fixes: Trajectory, outages: np.ndarray):
     return pos, (pos, f.t, np.column_stack([f.e, f.n]), R)
 
 
-def _odometer_streams(cfg, m, odo: OdometerSeries, cal: OdometerCalibration, t_gnss: np.ndarray):
+def _odometer_streams(cfg, m, odo: OdometerSeries, cal: OdometerCorrection, t_gnss: np.ndarray):
     streams = []
     if cfg.resample != "none":
         r = resample(odo, t_gnss, method=cfg.resample)
@@ -165,13 +167,21 @@ def _odometer_streams(cfg, m, odo: OdometerSeries, cal: OdometerCalibration, t_g
         t, v, w, v_var, w_var = odo.t, odo.speed, odo.yaw_rate, odo.speed_var, odo.yaw_rate_var
     stop = v < cfg.zero_velocity
     if cfg.use_speed:
-        sv = np.full(t.size, cfg.sigma_speed or 0.1) if cfg.sigma_speed or v_var is None else np.sqrt(v_var)
+        sv = (
+            np.full(t.size, cfg.sigma_speed or 0.1)
+            if cfg.sigma_speed or v_var is None
+            else np.sqrt(v_var)
+        )
         z = np.where(stop, 0.0, cal.scale * v)
         s = np.where(stop, SIGMA_ZUPT, sv * cal.scale)
         spd = motion.speed(m, lever_arm=cfg.lever_odometer, name="odometer speed")
         streams.append((spd, t, z, (s**2)[:, None, None]))
     if cfg.use_yaw_rate and w is not None and "omega" in m.state_names:
-        sw = np.full(t.size, cfg.sigma_yaw_rate or 0.01) if cfg.sigma_yaw_rate or w_var is None else np.sqrt(w_var)
+        sw = (
+            np.full(t.size, cfg.sigma_yaw_rate or 0.01)
+            if cfg.sigma_yaw_rate or w_var is None
+            else np.sqrt(w_var)
+        )
         z = np.where(stop, 0.0, w - cal.yaw_rate_bias)
         s = np.where(stop, SIGMA_ZARU, sw)
         yr = motion.yaw_rate(m, name="odometer yaw rate")
@@ -179,8 +189,9 @@ def _odometer_streams(cfg, m, odo: OdometerSeries, cal: OdometerCalibration, t_g
     return streams
 
 
-def initial_state(cfg: FusionConfig, m, fixes: Trajectory, odo: OdometerSeries | None,
-                  cal: OdometerCalibration) -> tuple[np.ndarray, np.ndarray, float]:
+def initial_state(
+    cfg: FusionConfig, m, fixes: Trajectory, odo: OdometerSeries | None, cal: OdometerCorrection
+) -> tuple[np.ndarray, np.ndarray, float]:
     """Prior (x0, P0) at t0 from the first ``INIT_WINDOW`` seconds.
 
     With an odometer: the dead-reckoned path (heading 0 at t0) is fitted to the GNSS fixes by a
@@ -195,7 +206,11 @@ def initial_state(cfg: FusionConfig, m, fixes: Trajectory, odo: OdometerSeries |
         sel = (odo.t >= t0) & (odo.t <= t0 + INIT_WINDOW)
         to = odo.t[sel]
         vo = cal.scale * odo.speed[sel]
-        wo = (odo.yaw_rate[sel] - cal.yaw_rate_bias) if odo.yaw_rate is not None else np.zeros(to.size)
+        wo = (
+            (odo.yaw_rate[sel] - cal.yaw_rate_bias)
+            if odo.yaw_rate is not None
+            else np.zeros(to.size)
+        )
         dt = np.diff(to, prepend=to[0])
         th = np.cumsum(wo * dt)
         dr = np.column_stack([np.cumsum(vo * np.cos(th) * dt), np.cumsum(vo * np.sin(th) * dt)])
@@ -220,13 +235,23 @@ def initial_state(cfg: FusionConfig, m, fixes: Trajectory, odo: OdometerSeries |
         v0 = float(np.hypot(*d) / span) if span > 0 else 0.0
     common = np.array([p0[0], p0[1], theta0, v0, 0.0, w0])
     x0 = m.from_common(common)
-    var = {"x": 10.0**2, "y": 10.0**2, "theta": np.radians(5.0) ** 2, "v": 0.5**2, "a": 0.5**2,
-           "omega": 0.05**2, "vx": 1.0**2, "vy": 1.0**2}
+    var = {
+        "x": 10.0**2,
+        "y": 10.0**2,
+        "theta": np.radians(5.0) ** 2,
+        "v": 0.5**2,
+        "a": 0.5**2,
+        "omega": 0.05**2,
+        "vx": 1.0**2,
+        "vy": 1.0**2,
+    }
     P0 = np.diag([var[n] for n in m.state_names])
     return x0, P0, t0
 
 
-def trajectory_from(res: FilterResult, m, frame: LocalFrame, smoothed: bool, name: str) -> Trajectory:
+def trajectory_from(
+    res: FilterResult, m, frame: LocalFrame, smoothed: bool, name: str
+) -> Trajectory:
     """States at each distinct event time (the last event of that time) as a trajectory."""
     X = res.x_smooth if smoothed else res.x
     P = res.P_smooth if smoothed else res.P
@@ -240,9 +265,17 @@ def trajectory_from(res: FilterResult, m, frame: LocalFrame, smoothed: bool, nam
         spd, hdg = np.hypot(vx, vy), np.arctan2(vy, vx)
     else:
         spd, hdg = c[:, 3], c[:, 2]
-    tr = Trajectory(t=t, e=X[:, ix], n=X[:, iy], frame=frame, sigma_e=np.sqrt(P[:, ix, ix]),
-                    sigma_n=np.sqrt(P[:, iy, iy]), speed=spd,
-                    heading=np.arctan2(np.sin(hdg), np.cos(hdg)), name=name)
+    tr = Trajectory(
+        t=t,
+        e=X[:, ix],
+        n=X[:, iy],
+        frame=frame,
+        sigma_e=np.sqrt(P[:, ix, ix]),
+        sigma_n=np.sqrt(P[:, iy, iy]),
+        speed=spd,
+        heading=np.arctan2(np.sin(hdg), np.cos(hdg)),
+        name=name,
+    )
     probs = res.mode_probabilities_smooth if smoothed else res.mode_probabilities
     if probs is not None:
         names = res.extras.get("model_names") or [f"model{j}" for j in range(probs.shape[1])]
@@ -263,7 +296,7 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun
     m = output_model(cfg)
     odo = inputs.odometer
     outages = outage_windows(cfg, fixes.t)
-    cal = OdometerCalibration(scale=cfg.odometer_scale)
+    cal = OdometerCorrection(scale=cfg.odometer_scale)
     estimated = None
     if cfg.calibrate and odo is not None:
         say("calibrating the odometer (scale, yaw-rate bias) against the GNSS fixes")
@@ -271,16 +304,26 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun
         theta0 = float(m.to_common(x0)[2])
         keep = outside(fixes.t, outages)
         estimated = calibrate_by_dead_reckoning(
-            fixes.t[keep], np.column_stack([fixes.e, fixes.n])[keep], odo.t,
-            cfg.odometer_scale * odo.speed, odo.yaw_rate, theta0=theta0,
+            fixes.t[keep],
+            np.column_stack([fixes.e, fixes.n])[keep],
+            odo.t,
+            cfg.odometer_scale * odo.speed,
+            odo.yaw_rate,
+            theta0=theta0,
         )
         # The yaw-rate bias is well determined by the drive's shape; the scale is not when the
         # fixes carry biases of tens of metres over minutes (urban canyon): applied on request.
         scale = cfg.odometer_scale * (estimated.scale if cfg.calibrate_scale else 1.0)
-        cal = OdometerCalibration(scale=scale, yaw_rate_bias=estimated.yaw_rate_bias,
-                                  scale_std=estimated.scale_std, bias_std=estimated.bias_std,
-                                  n_epochs=estimated.n_epochs)
-    say(f"filtering ({cfg.model if cfg.filter != 'imm' else '+'.join(cfg.imm_models)} {cfg.filter})")
+        cal = OdometerCorrection(
+            scale=scale,
+            yaw_rate_bias=estimated.yaw_rate_bias,
+            scale_std=estimated.scale_std,
+            bias_std=estimated.bias_std,
+            n_epochs=estimated.n_epochs,
+        )
+    say(
+        f"filtering ({cfg.model if cfg.filter != 'imm' else '+'.join(cfg.imm_models)} {cfg.filter})"
+    )
     _, gstream = _gnss_stream(cfg, m, fixes, outages)
     streams = [gstream]
     if odo is not None:
@@ -301,9 +344,12 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun
     if inputs.reference is not None:
         say("evaluating against the reference")
         lev_ref = np.asarray(cfg.lever_reference)
-        levers = {"filtered": tuple(lev_ref), "smoothed": tuple(lev_ref),
-                  "gnss": tuple(lev_ref - np.asarray(cfg.lever_gnss)),
-                  "gnss_robust": tuple(lev_ref - np.asarray(cfg.lever_gnss))}
+        levers = {
+            "filtered": tuple(lev_ref),
+            "smoothed": tuple(lev_ref),
+            "gnss": tuple(lev_ref - np.asarray(cfg.lever_gnss)),
+            "gnss_robust": tuple(lev_ref - np.asarray(cfg.lever_gnss)),
+        }
         evaluation = evaluate_solutions(solutions, inputs.reference, lever_arms=levers)
         if outages.size:
             key = "smoothed" if cfg.smooth else "filtered"
@@ -312,7 +358,8 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun
         "seconds": time.perf_counter() - t_start,
         "model": m.name,
         "filter": cfg.filter,
-        "feeding": "every measurement at its own time" if cfg.resample == "none"
+        "feeding": "every measurement at its own time"
+        if cfg.resample == "none"
         else f"odometer resampled to the GNSS epochs ({cfg.resample})",
         "n_events": int(res.t.size),
         "repairs": len(res.repairs),

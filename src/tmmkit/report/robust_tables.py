@@ -6,6 +6,7 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
+from tmmkit.report import console
 from tmmkit.robust.result import RobustResult
 
 MAX_ROWS = 40
@@ -13,7 +14,7 @@ MAX_ROWS = 40
 
 
 def _console() -> Console:
-    return Console(highlight=False, soft_wrap=False)
+    return console()
 
 
 def _fmt(v: float, digits: int = 6) -> str:
@@ -94,19 +95,27 @@ def _print_reliability(result: RobustResult, con: Console) -> None:
 
 
 def print_comparison(
-    results: dict[str, RobustResult], names: list[str], source: str, console: Console | None = None
+    results: dict[str, RobustResult],
+    names: list[str],
+    source: str,
+    console: Console | None = None,
 ) -> None:
-    """One table: methods as columns; parameters, scale and outliers as rows."""
+    """One table, a row per method: parameters, scale, number and indices of the outliers."""
     con = console or _console()
     t = Table(title=f"robust comparison on {source}", title_justify="left")
-    t.add_column("")
-    for m in results:
-        t.add_column(m, justify="right")
-    for j, name in enumerate(names):
-        t.add_row(name, *[_fmt(r.params[j], 6) for r in results.values()])
-    t.add_row("scale", *[_fmt(r.scale, 4) for r in results.values()])
-    t.add_row("# outliers", *[str(r.outliers.sum()) for r in results.values()])
-    t.add_row("outliers", *[_short(r.outlier_indices) for r in results.values()])
+    t.add_column("method")
+    for name in names:
+        t.add_column(name, justify="right")
+    for col in ("scale", "#out", "outliers"):
+        t.add_column(col, justify="right" if col != "outliers" else "left")
+    for m, r in results.items():
+        t.add_row(
+            m,
+            *[_fmt(v, 5) for v in r.params],
+            _fmt(r.scale, 4),
+            str(int(r.outliers.sum())),
+            _short(r.outlier_indices),
+        )
     con.print(t)
 
 

@@ -1,0 +1,296 @@
+"""``tmmkit fuse``: GNSS + odometer trajectories; ``tmmkit odometer calibrate``."""
+
+from __future__ import annotations
+
+import click
+from rich.console import Console
+from rich.table import Table
+
+from tmmkit.errors import InputError
+from tmmkit.fusion.config import FILTERS, MODELS, FusionConfig, load_config, make_config
+from tmmkit.report import console as make_console
+
+FLAG_KEYS = (
+    "gnss",
+    "odometer",
+    "reference",
+    "gnss_format",
+    "odometer_format",
+    "reference_format",
+    "crs",
+    "out",
+    "model",
+    "filter",
+    "smooth",
+    "gnss_method",
+    "robust_update",
+    "seed",
+    "resample",
+    "simulate_outages",
+    "outage_length",
+    "calibrate_scale",
+)
+
+
+def _pair(text: str | None, what: str) -> tuple[float, float] | None:
+    if text is None:
+        return None
+    try:
+        a, b = (float(v) for v in text.split(","))
+    except ValueError:
+        raise InputError(f"{what} expects two numbers separated by a comma, got {text!r}") from None
+    return a, b
+
+
+def build_config(config_file, **flags) -> FusionConfig:
+    """The configuration from an optional TOML file and the flags (flags win)."""
+    values = {k: flags.get(k) for k in FLAG_KEYS}
+    for key in ("lever_gnss", "lever_odometer", "lever_reference"):
+        values[key] = _pair(flags.get(key), "--" + key.replace("_", "-"))
+    if flags.get("outage"):
+        values["outages"] = [_pair(w, "--outage") for w in flags["outage"]]
+    if config_file:
+        return load_config(config_file, **values)
+    return make_config("options", **values)
+
+
+def run_options(f):
+    opts = [
+        click.option(
+            "--gnss", type=click.Path(dir_okay=False), help="GNSS file (smartLoc, CSV, NMEA, GPX)."
+        ),
+        click.option(
+            "--odometer", type=click.Path(dir_okay=False), help="Odometer file (smartLoc or CSV)."
+        ),
+        click.option("--reference", type=click.Path(dir_okay=False), help="Reference trajectory."),
+        click.option("--gnss-format", help="Override the detected GNSS format."),
+        click.option("--odometer-format", help="Override the detected odometer format."),
+        click.option("--reference-format", help="Override the detected reference format."),
+        click.option(
+            "--crs", help="'local' (default) or an EPSG code (also for e, n CSV columns)."
+        ),
+        click.option(
+            "--gnss-method",
+            type=click.Choice(["ls", "huber", "hampel", "bisquare", "snooping"]),
+            help="Estimator of the fixes from pseudoranges (default hampel).",
+        ),
+        click.option(
+            "--robust-update",
+            type=click.Choice(["none", "huber", "gate", "huber+gate"]),
+            help="Robust GNSS update in the filter (default huber).",
+        ),
+        click.option(
+            "--resample",
+            type=click.Choice(["none", "cubic", "linear"]),
+            help="Odometer: own epochs (none, default) or resampled to the GNSS epochs.",
+        ),
+        click.option(
+            "--lever-gnss", metavar="F,L", help="GNSS antenna lever arm, body forward,left [m]."
+        ),
+        click.option("--lever-odometer", metavar="F,L", help="Odometer lever arm [m]."),
+        click.option("--lever-reference", metavar="F,L", help="Reference point lever arm [m]."),
+        click.option(
+            "--outage",
+            multiple=True,
+            metavar="T0,T1",
+            help="Remove GNSS in [T0, T1] s (repeatable).",
+        ),
+        click.option("--simulate-outages", type=int, help="Number of random GNSS outages."),
+        click.option(
+            "--outage-length", type=float, help="Length of each simulated outage [s] (30)."
+        ),
+        click.option(
+            "--calibrate-scale",
+            is_flag=True,
+            default=None,
+            help="Apply the odometer scale estimated from GNSS.",
+        ),
+        click.option("--seed", type=int, help="Seed (particle filters, simulated outages)."),
+    ]
+    for o in reversed(opts):
+        f = o(f)
+    return f
+
+
+class FuseGroup(click.Group):
+    """``tmmkit fuse CONFIG.toml`` / ``tmmkit fuse --gnss ...`` run; ``tmmkit fuse compare``."""
+
+    def parse_args(self, ctx, args):
+        if args and args[0] not in self.commands and args[0] not in ("-h", "--help"):
+            args = ["run", *args]
+        return super().parse_args(ctx, args)
+
+
+@click.group(
+    cls=FuseGroup,
+    epilog=(
+        "Examples:\n\n\b\n"
+        "  tmmkit fuse --gnss Berlin_Input.txt --reference Berlin_GT.txt --out run1\n"
+        "  tmmkit fuse run.toml --filter ekf\n"
+        "  tmmkit fuse compare --gnss Berlin_Input.txt --reference Berlin_GT.txt\n"
+    ),
+)
+def fuse() -> None:
+    """Fuse GNSS and odometer into a trajectory, evaluate it, write GIS files and a report."""
+
+
+@fuse.command(
+    "run",
+    epilog="Example:\n\n\b\n  tmmkit fuse --gnss Berlin_Input.txt --reference Berlin_GT.txt --out run1\n",
+)
+@click.argument("config_file", required=False, type=click.Path(dir_okay=False))
+@run_options
+@click.option("--model", type=click.Choice(MODELS), help="Motion model (default ctra).")
+@click.option("--filter", "filter", type=click.Choice(FILTERS), help="Filter (default ukf).")
+@click.option("--smooth/--no-smooth", default=None, help="Smooth (default yes).")
+@click.option("--out", type=click.Path(file_okay=False), help="Output folder.")
+def run_cmd(config_file, **flags):
+    """Run one configuration (a TOML file and/or flags)."""
+    from tmmkit.fusion.outputs import write_outputs
+    from tmmkit.fusion.pipeline import run_fusion
+
+    cfg = build_config(config_file, **flags)
+    console = make_console()
+    with console.status("starting") as status:
+        run = run_fusion(cfg, progress=lambda msg: status.update(msg))
+        if cfg.out is not None:
+            status.update(f"writing {cfg.out}")
+            files = write_outputs(run, cfg.out)
+    print_run(console, run)
+    if cfg.out is not None:
+        console.print(
+            f"wrote {len(files)} files to {cfg.out} (open report.html; trajectory.gpkg in QGIS)"
+        )
+
+
+def print_run(console: Console, run) -> None:
+    from tmmkit.fusion.evaluate import metrics_table
+
+    cal = run.calibration
+    console.print(
+        f"{run.info['model']} {run.info['filter']}: {run.info['n_events']} events, "
+        f"{run.info['feeding']}; {run.info['n_downweighted']} GNSS updates down-weighted, "
+        f"{run.info['n_gated']} gated; {run.info['repairs']} numerical repairs; "
+        f"{run.info['seconds']:.1f} s"
+    )
+    console.print(f"odometer: scale {cal.scale:.5f}, yaw-rate bias {cal.yaw_rate_bias:.3e} rad/s")
+    if run.evaluation is not None:
+        console.print(metrics_table(run.evaluation.metrics), markup=False)
+    if run.outage_drift:
+        for name, d in run.outage_drift.items():
+            s = d["summary"]
+            console.print(
+                f"outage drift ({name}, {len(d['t0'])} windows): end drift mean "
+                f"{s.get('drift_end_mean', float('nan')):.2f} m, median "
+                f"{s.get('drift_end_median', float('nan')):.2f} m, max "
+                f"{s.get('drift_end_max', float('nan')):.2f} m"
+            )
+
+
+@fuse.command(
+    "compare",
+    epilog="Example:\n\n\b\n  tmmkit fuse compare --gnss Berlin_Input.txt --reference Berlin_GT.txt --models ctrv,ctra --filters ekf,ukf\n",
+)
+@click.argument("config_file", required=False, type=click.Path(dir_okay=False))
+@run_options
+@click.option("--models", default="cv,ctrv,act,ctra", show_default=True, help="Motion models.")
+@click.option("--filters", default="ekf,ukf", show_default=True, help="Filters.")
+def compare_cmd(config_file, models, filters, **flags):
+    """Run a grid of models x filters and print a Tab 17-19 style table."""
+    from tmmkit.fusion.pipeline import run_fusion
+
+    base = build_config(config_file, **flags)
+    if base.reference is None:
+        raise InputError("fuse compare needs --reference to evaluate against")
+    console = make_console()
+    rows = []
+    grid = [(m.strip(), f.strip()) for m in models.split(",") for f in filters.split(",")]
+    for m, f in grid:
+        if m not in MODELS or f not in FILTERS:
+            raise InputError(f"unknown model {m!r} or filter {f!r}")
+    from rich.progress import Progress
+
+    with Progress(console=console, transient=True) as progress:
+        task = progress.add_task("configurations", total=len(grid))
+        for m, f in grid:
+            cfg = base.model_copy(update={"model": m, "filter": f, "out": None})
+            run = run_fusion(cfg)
+            rows.append((m, f, run))
+            progress.advance(task)
+    table = Table(
+        title="2D difference to the reference [m] (thesis Tab 17-19 style)", title_justify="left"
+    )
+    for col in ("model", "filter", "solution", "mean", "std", "RMSE", "median", "p95", "max"):
+        table.add_column(
+            col, justify="right" if col not in ("model", "filter", "solution") else "left"
+        )
+    first = rows[0][2].evaluation.metrics
+    for key in ("gnss", "gnss_robust"):
+        if key in first:
+            mt = first[key]
+            table.add_row("-", "-", key, *(f"{mt[k]:.2f}" for k in _COLS))
+    for m, f, run in rows:
+        for key in ("filtered", "smoothed"):
+            if key in run.evaluation.metrics:
+                mt = run.evaluation.metrics[key]
+                table.add_row(m, f, key, *(f"{mt[k]:.2f}" for k in _COLS))
+    console.print(table)
+
+
+_COLS = (
+    "delta2d_mean",
+    "delta2d_std",
+    "delta2d_rmse",
+    "delta2d_median",
+    "delta2d_p95",
+    "delta2d_max",
+)
+
+
+@click.group(
+    epilog="Example:\n\n\b\n  tmmkit odometer calibrate --readings 772.29,1286.15,1794.1,2308.0 --rev-per-s 3,5,7,9 --circumference 1.89\n"
+)
+def odometer() -> None:
+    """Odometer tools."""
+
+
+@odometer.command(
+    "calibrate",
+    epilog="Example (thesis Tab 15: 257.43, 257.23, 256.30, 256.44 pulses/rev):\n\n\b\n  tmmkit odometer calibrate --readings 772.29,1286.15,1794.1,2308.0 --rev-per-s 3,5,7,9 --circumference 1.89\n",
+)
+@click.option(
+    "--readings",
+    required=True,
+    help="Mean reading of each lathe session (gain 1), comma-separated.",
+)
+@click.option(
+    "--rev-per-s", required=True, help="Lathe rate of each session [rev/s], comma-separated."
+)
+@click.option("--circumference", required=True, type=float, help="Wheel circumference [m].")
+def calibrate_cmd(readings, rev_per_s, circumference):
+    """Odometer gain from lathe sessions (thesis Tab 15, eq 16)."""
+    from tmmkit.io.odometer import calibrate_odometer
+
+    def nums(text, what):
+        try:
+            return [float(v) for v in text.split(",")]
+        except ValueError:
+            raise InputError(f"{what}: comma-separated numbers expected, got {text!r}") from None
+
+    cal = calibrate_odometer(
+        nums(readings, "--readings"), nums(rev_per_s, "--rev-per-s"), circumference
+    )
+    console = make_console()
+    t = Table(title="odometer calibration (eq 16)", title_justify="left")
+    for col in ("session", "reading", "rev/s", "pulses/rev"):
+        t.add_column(col, justify="right")
+    for i, (r, w, p) in enumerate(
+        zip(nums(readings, ""), nums(rev_per_s, ""), cal.pulses_per_rev_sessions, strict=True)
+    ):
+        t.add_row(str(i + 1), f"{r:g}", f"{w:g}", f"{p:.2f}")
+    console.print(t)
+    console.print(
+        f"mean {cal.pulses_per_rev:.2f} pulses/rev (std {cal.pulses_per_rev_std:.2f}); "
+        f"gain = {cal.pulses_per_rev:.2f} / {cal.circumference:g} m = {cal.gain:.2f} pulses/m "
+        f"(std {cal.gain_std:.2f})"
+    )
