@@ -1,0 +1,116 @@
+"""tmmkit LTS (FAST-LTS) against R robustbase::ltsReg on the same data, in the same run.
+
+Data: NOxEmissions (n = 8088, p = 3 with the intercept; /shared/data/robust) and a synthetic
+regression with n = 1e5, p = 5 unknowns (intercept + 4 N(0, 1) regressors, e ~ N(0, 1)) whose
+first 20 % of responses are shifted by U(10, 30). ltsReg runs in an ``Rscript`` subprocess
+(``ltsReg(y ~ ., data = d)``, alpha = 0.5, set.seed(1)); only the fit is timed there
+(``system.time``), and tmmkit's fit is timed in-process (time.perf_counter; best of ``--reps``).
+Both objectives are the sum of the h smallest squared raw residuals, computed the same way.
+
+Run: ``python benchmarks/bench_lts.py [--reps 3]``; prints a table and writes
+``benchmarks/results/lts.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from tmmkit.io.tables import read_table
+from tmmkit.robust.lxs import lts
+
+HERE = Path(__file__).resolve().parent
+SHARED = Path(os.environ.get("TMMKIT_SHARED_DATA", HERE.parents[1] / "shared" / "data"))
+
+R_SCRIPT = r"""
+suppressMessages(library(robustbase))
+args <- commandArgs(trailingOnly = TRUE)
+d <- read.csv(args[1])
+set.seed(1)
+t <- system.time(f <- ltsReg(y ~ ., data = d))[["elapsed"]]
+X <- cbind(1, as.matrix(d[, setdiff(names(d), "y")]))
+r <- d$y - X %*% f$raw.coefficients
+obj <- sum(sort(r^2)[1:f$quan])
+cat(sprintf("%.10f %d %.17g\n", t, f$quan, obj))
+"""
+
+
+def synthetic(n: int = 100_000, p: int = 5, eps: float = 0.2, seed: int = 7):
+    rng = np.random.default_rng(seed)
+    X = rng.normal(size=(n, p - 1))
+    beta = np.arange(1.0, p + 1.0)
+    y = beta[0] + X @ beta[1:] + rng.normal(size=n)
+    k = int(eps * n)
+    y[:k] += rng.uniform(10, 30, k)
+    return X, y
+
+
+def run_r(X: np.ndarray, y: np.ndarray, workdir: Path) -> dict:
+    csv = workdir / "data.csv"
+    cols = [f"x{j + 1}" for j in range(X.shape[1])]
+    np.savetxt(csv, np.column_stack([X, y]), delimiter=",", header=",".join([*cols, "y"]),
+               comments="", fmt="%.17g")
+    script = workdir / "lts.R"
+    script.write_text(R_SCRIPT)
+    out = subprocess.run(["Rscript", str(script), str(csv)], capture_output=True, text=True,
+                         check=True).stdout.split()
+    return {"time_s": float(out[0]), "h": int(out[1]), "objective": float(out[2])}
+
+
+def run_tmmkit(X: np.ndarray, y: np.ndarray, h: int, reps: int) -> dict:
+    A = np.column_stack([np.ones(len(y)), X])
+    times = []
+    for _ in range(reps):
+        t = time.perf_counter()
+        r = lts(A, y, h=h, seed=0)
+        times.append(time.perf_counter() - t)
+    return {"time_s": min(times), "h": r.extras["h"], "objective": r.extras["objective"]}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--reps", type=int, default=3)
+    args = ap.parse_args()
+    if shutil.which("Rscript") is None:
+        raise SystemExit("Rscript not found: install r-base-core and r-cran-robustbase")
+    nox = read_table(SHARED / "robust" / "NOxEmissions.csv").data
+    cases = {
+        "NOxEmissions (n=8088, p=3)": (nox[:, :-1], nox[:, -1]),
+        "synthetic (n=1e5, p=5, 20% outliers)": synthetic(),
+    }
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, (X, y) in cases.items():
+            rr = run_r(X, y, Path(tmp))
+            tm = run_tmmkit(X, y, rr["h"], args.reps)
+            rows.append({
+                "case": name,
+                "h": rr["h"],
+                "ltsReg": rr,
+                "tmmkit": tm,
+                "time_ratio_tmmkit_over_R": tm["time_s"] / rr["time_s"],
+                "objective_ratio_tmmkit_over_R": tm["objective"] / rr["objective"],
+            })
+    print(f"{'case':40s} {'h':>6s} {'R time':>9s} {'tmmkit':>9s} {'ratio':>6s} "
+          f"{'R objective':>16s} {'tmmkit objective':>16s} {'obj ratio':>10s}")
+    for r in rows:
+        print(f"{r['case']:40s} {r['h']:6d} {r['ltsReg']['time_s']:8.3f}s "
+              f"{r['tmmkit']['time_s']:8.3f}s {r['time_ratio_tmmkit_over_R']:6.2f} "
+              f"{r['ltsReg']['objective']:16.8g} {r['tmmkit']['objective']:16.8g} "
+              f"{r['objective_ratio_tmmkit_over_R']:10.6f}")
+    out = HERE / "results" / "lts.json"
+    out.parent.mkdir(exist_ok=True)
+    out.write_text(json.dumps({"reps": args.reps, "results": rows}, indent=2))
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,504 @@
+"""Hard trimming: Least Median (LMS) and Least Trimmed Squares (LTS) (thesis 2.1.3, eq 11-14).
+
+Model y = A x + e, A (m x n) with the intercept column already in it, residuals e = y - A x in the
+units of y.
+
+- h, the number of observations kept: [m/2] + 1 <= h <= [(3m + n + 1)/4] (eq 11, with integer
+  parts as Rousseeuw & Leroy 1987), default [(m + n + 1)/2]. ``h`` may be an integer or a fraction
+  alpha in (0, 1) read as robustbase::ltsReg's alpha: h = [2 n2 - m + 2 alpha (m - n2)] with
+  n2 = [(m + n + 1)/2] (alpha = 0.5 gives n2).
+- LMS (Rousseeuw 1984) minimises the h-th smallest squared residual over elemental fits
+  (all C(m, n) of them when there are at most ``exhaustive_limit``, random ones otherwise), with
+  the intercept adjustment of Rousseeuw & Leroy (1987, p. 201; MASS::lqs's ``adjust``): for each
+  elemental slope vector the intercept is the LMS of location of y - A_slopes b (the midpoint of
+  the shortest window holding h values). ``chebyshev=True`` then refines the best fit by exact
+  Chebyshev (minimax, linear programme) fits of its h smallest residuals until the criterion
+  stops decreasing: each refinement can only lower the h-th ordered residual.
+- LTS minimises the sum of the h smallest squared residuals by FAST-LTS (Rousseeuw & Van Driessen
+  2006): elemental starts, two concentration steps (C-steps: LS on the h units with the smallest
+  squared residuals, which never increases the objective) on each, the best ``n_best`` iterated
+  to convergence. Above ``nested_threshold`` observations the starts are drawn and concentrated
+  in up to 5 disjoint groups of 300, pooled in the merged set of up to 1500, and only the best
+  ``n_best`` are concentrated on the full data. The nested stage is repeated on
+  ``n_partitions`` independent random partitions (default 3 up to m = 20000, where it is cheap
+  next to the final stage, else 1) and all their finalists are concentrated to convergence: one
+  partition is a lottery on data like NOxEmissions (objectives 138.707-138.731 over seeds), three
+  reach 138.7073 for most seeds. The normal equations of many C-steps are formed at once as
+  W Q with Q the rows [a_i a_i', a_i y_i]; n = 1e5, p = 5 takes about a second.
+- Reweighting (eq 12-14, errata): S0 = 1.4826 (1 + 5/(m - n)) sqrt(med e^2) of the raw fit; weight
+  0 (exactly) when |e/S| >= ``cutoff`` (2.5, Draper & Smith; the thesis's 2015 paper used 2.2),
+  else 1; S = sqrt(sum p e^2 / (sum p - n)), iterated until the weights (hence S) stop changing;
+  ``params`` is then the LS fit on the units of weight 1 and ``outliers`` the units of weight 0.
+
+``extras``: ``h``, ``objective`` (LTS: sum of the h smallest squared raw residuals; LMS: the h-th
+smallest squared raw residual), ``raw_params``, ``raw_scale`` (LMS: S0; LTS: robustbase's raw scale
+without its small-sample factor, sqrt(objective / h / c) with the normal consistency factor
+c = 1 - 2 (m/h) q phi(q), q = Phi^-1((h + m) / (2 m))), ``reweight_scale`` (S), ``n_subsets``,
+``exhaustive`` (bool), ``cutoff``.
+
+A priori weights w are applied by whitening (rows of A and y times sqrt(w)); residuals are
+reported in the units of y.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import scipy.optimize as so
+from scipy import stats
+
+from tmmkit.adjustment.gauss_markov import check_design, wls
+from tmmkit.errors import InputError, SingularMatrixError
+from tmmkit.robust.result import RobustResult
+from tmmkit.robust.scale import lms_scale
+from tmmkit.robust.subsets import EXHAUSTIVE_LIMIT, candidate_fits, check_rank, random_subsets
+
+CHUNK_ELEMENTS = 2_000_000
+"""Residual matrices of (candidates x observations) are processed in chunks of this many cells."""
+
+
+def h_bounds(m: int, n: int) -> tuple[int, int]:
+    """Bounds of eq 11 with integer parts: ([m/2] + 1, [(3m + n + 1)/4])."""
+    return m // 2 + 1, (3 * m + n + 1) // 4
+
+
+def resolve_h(h: int | float | None, m: int, n: int, *, check: bool = True) -> int:
+    """The integer h from an integer, an ltsReg-style fraction alpha in (0, 1), or None (default).
+
+    Raises :class:`InputError` naming h and the bounds of eq 11 when h is outside them (unless
+    ``check`` is False, e.g. to reproduce MASS::lqs's LMS quantile [(m + 1)/2]).
+    """
+    n2 = (m + n + 1) // 2
+    if h is None:
+        hh = n2
+    elif isinstance(h, float) and not float(h).is_integer():
+        if not 0.0 < h < 1.0:
+            raise InputError(f"h = {h}: a fraction alpha must lie in (0, 1)")
+        hh = math.floor(2 * n2 - m + 2 * h * (m - n2))
+    else:
+        hh = int(h)
+    lo, hi = h_bounds(m, n)
+    if check and not lo <= hh <= hi:
+        raise InputError(
+            f"h = {hh} is outside the bounds of eq 11 for m = {m}, n = {n}: {lo} <= h <= {hi}"
+        )
+    if not n <= hh <= m:
+        raise InputError(f"h = {hh} must lie between n = {n} and m = {m}")
+    return hh
+
+
+def _chunks(k: int, m: int):
+    step = max(1, CHUNK_ELEMENTS // max(m, 1))
+    for s in range(0, k, step):
+        yield slice(s, min(k, s + step))
+
+
+def lts_objective(A: np.ndarray, y: np.ndarray, coef: np.ndarray, h: int) -> np.ndarray:
+    """Sum of the h smallest squared residuals of each fit in ``coef`` (k, n) -> (k,)."""
+    out = np.empty(coef.shape[0])
+    for sl in _chunks(coef.shape[0], y.size):
+        r2 = (y[None, :] - coef[sl] @ A.T) ** 2
+        part = np.partition(r2, h - 1, axis=1)[:, :h]
+        out[sl] = part.sum(axis=1)
+    return out
+
+
+def _solve_stacked(N: np.ndarray, rhs: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """Solve stacked normal equations; systems that are singular keep their ``fallback`` rows."""
+    d = np.sqrt(np.einsum("kii->ki", N))
+    d = np.where(d > 0, d, 1.0)
+    Ns = N / (d[:, :, None] * d[:, None, :])
+    sv = np.linalg.svd(Ns, compute_uv=False)
+    ok = sv[:, -1] > 1e-12 * sv[:, 0]
+    out = fallback.copy()
+    if ok.any():
+        out[ok] = np.linalg.solve(Ns[ok], (rhs[ok] / d[ok])[..., None])[..., 0] / d[ok]
+    return out
+
+
+def c_steps(
+    A: np.ndarray,
+    y: np.ndarray,
+    coef: np.ndarray,
+    h: int,
+    n_steps: int | None,
+    *,
+    tol: float = 1e-12,
+    max_steps: int = 500,
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Concentration steps of FAST-LTS on every fit of ``coef`` (k, n).
+
+    Each step refits LS on the h units with the smallest squared residuals (which never
+    increases the objective); ``n_steps=None`` iterates each fit until its objective decreases
+    by no more than ``tol`` relatively (at most ``max_steps``). The normal equations of all fits
+    are formed at once as A' W A with the 0/1 selection matrix W (batched BLAS, no gathers).
+    Returns (coefficients, objectives of those coefficients, steps taken).
+    """
+    coef = np.array(coef, dtype=float, copy=True)
+    k = coef.shape[0]
+    obj = np.full(k, np.inf)
+    active = np.ones(k, dtype=bool)
+    limit = max_steps if n_steps is None else n_steps
+    steps = 0
+    At = np.ascontiguousarray(A.T)
+    m, n = A.shape
+    # rows of [a_i a_i' | a_i y_i]: the normal equations of a selection W are one product W Q
+    Q = None
+    if m * n * (n + 1) <= 50_000_000:
+        Q = np.hstack([(A[:, :, None] * A[:, None, :]).reshape(m, n * n), A * y[:, None]])
+    while active.any():
+        act = np.flatnonzero(active)
+        if n_steps is None and act.size > 1:
+            # fits that reached the same subset are identical from here on: follow one of them
+            _, first = np.unique(coef[act], axis=0, return_index=True)
+            dup = np.setdiff1d(np.arange(act.size), first)
+            active[act[dup]] = False
+            act = np.sort(act[first])
+        for sl in _chunks(act.size, y.size * (A.shape[1] + 2)):
+            rows = act[sl]
+            r2 = (y[None, :] - coef[rows] @ At) ** 2
+            sel = np.argpartition(r2, h - 1, axis=1)[:, :h]
+            cur = np.take_along_axis(r2, sel, axis=1).sum(axis=1)
+            if n_steps is None:
+                done = ~(cur < obj[rows] * (1.0 - tol))
+            else:
+                done = np.zeros(rows.size, dtype=bool)
+            obj[rows] = np.minimum(obj[rows], cur)
+            if steps >= limit:
+                done[:] = True
+            active[rows[done]] = False
+            todo = ~done
+            if not todo.any():
+                continue
+            W = np.zeros((int(todo.sum()), y.size))
+            np.put_along_axis(W, sel[todo], 1.0, axis=1)
+            if Q is not None:
+                WQ = W @ Q
+                N, rhs = WQ[:, : n * n].reshape(-1, n, n), WQ[:, n * n :]
+            else:
+                N = np.matmul(W[:, None, :] * At[None, :, :], A)
+                rhs = (W * y[None, :]) @ A
+            coef[rows[todo]] = _solve_stacked(N, rhs, coef[rows[todo]])
+        steps += 1
+    return coef, obj, steps - 1
+
+
+def _best(coef: np.ndarray, obj: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    order = np.argsort(obj, kind="stable")[:k]
+    return coef[order], obj[order]
+
+
+def _nested_candidates(
+    A: np.ndarray,
+    y: np.ndarray,
+    h: int,
+    rng: np.random.Generator,
+    n_starts: int,
+    n_csteps: int,
+    n_best: int,
+    merged_size: int,
+) -> tuple[np.ndarray, int]:
+    """FAST-LTS's nested stage: starts concentrated in up to 5 disjoint groups of 300, pooled
+    and concentrated in their merged set; returns the best ``n_best`` fits and the starts used."""
+    m, n = A.shape
+    n_groups = int(min(5, max(1, merged_size // 300), m // 300))
+    g_size = min(300, m // n_groups)
+    perm = rng.permutation(m)[: n_groups * g_size]
+    per_group = max(1, n_starts // n_groups)
+    pooled, n_cand = [], 0
+    for g in perm.reshape(n_groups, g_size):
+        Ag, yg = A[g], y[g]
+        hg = max(n, math.ceil(h * g_size / m))
+        try:
+            cg, _, _ = candidate_fits(Ag, yg, per_group, rng, exhaustive_limit=0)
+        except SingularMatrixError:
+            continue
+        n_cand += cg.shape[0]
+        cg, og, _ = c_steps(Ag, yg, cg, hg, n_csteps)
+        pooled.append(_best(cg, og, n_best)[0])
+    if not pooled:
+        raise SingularMatrixError("every elemental subset drawn is singular (rank-deficient?)")
+    Am, ym = A[perm], y[perm]
+    hm = max(n, math.ceil(h * perm.size / m))
+    coef, obj, _ = c_steps(Am, ym, np.vstack(pooled), hm, n_csteps)
+    return _best(coef, obj, n_best)[0], n_cand
+
+
+def fast_lts(
+    A: np.ndarray,
+    y: np.ndarray,
+    h: int,
+    rng: np.random.Generator,
+    *,
+    n_starts: int = 500,
+    n_csteps: int = 2,
+    n_best: int = 10,
+    nested_threshold: int = 1500,
+    exhaustive_limit: int = EXHAUSTIVE_LIMIT,
+    n_partitions: int | None = None,
+) -> tuple[np.ndarray, float, int, bool]:
+    """FAST-LTS raw fit: (coefficients (n,), objective, number of starts, exhaustive)."""
+    m = A.shape[0]
+    if m <= nested_threshold:
+        coef, _, exhaustive = candidate_fits(A, y, n_starts, rng, exhaustive_limit=exhaustive_limit)
+        n_cand = coef.shape[0]
+        coef, obj, _ = c_steps(A, y, coef, h, n_csteps)
+        coef, obj = _best(coef, obj, n_best)
+    else:
+        exhaustive = False
+        if n_partitions is None:
+            n_partitions = 3 if m <= 20_000 else 1
+        pooled, n_cand = [], 0
+        for _ in range(max(1, n_partitions)):
+            c, nc = _nested_candidates(A, y, h, rng, n_starts, n_csteps, n_best, nested_threshold)
+            pooled.append(c)
+            n_cand += nc
+        coef = np.vstack(pooled)
+    coef, obj, _ = c_steps(A, y, coef, h, None)
+    i = int(np.argmin(obj))
+    return coef[i], float(obj[i]), n_cand, exhaustive
+
+
+def _intercept_column(A: np.ndarray) -> int | None:
+    const = np.flatnonzero(np.all(A == A[:1], axis=0) & (A[0] != 0))
+    return int(const[0]) if const.size else None
+
+
+def lms_criterion(
+    A: np.ndarray, y: np.ndarray, coef: np.ndarray, h: int, intercept: int | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """h-th smallest squared residual of each fit (k, n); with ``intercept`` (a column index)
+    the intercept is first re-optimised (LMS of location). Returns (criteria, adjusted coef)."""
+    coef = np.array(coef, dtype=float, copy=True)
+    crit = np.empty(coef.shape[0])
+    m = y.size
+    for sl in _chunks(coef.shape[0], m):
+        if intercept is None:
+            r2 = (y[None, :] - coef[sl] @ A.T) ** 2
+            crit[sl] = np.partition(r2, h - 1, axis=1)[:, h - 1]
+            continue
+        c = coef[sl].copy()
+        c[:, intercept] = 0.0
+        s = np.sort(y[None, :] - c @ A.T, axis=1)
+        width = s[:, h - 1 :] - s[:, : m - h + 1]
+        j = np.argmin(width, axis=1)
+        rows = np.arange(s.shape[0])
+        half = 0.5 * width[rows, j]
+        coef[sl, intercept] = (s[rows, j] + half) / A[0, intercept]
+        crit[sl] = half * half
+    return crit, coef
+
+
+def _chebyshev_fit(A: np.ndarray, y: np.ndarray) -> np.ndarray | None:
+    """Minimax (L-infinity) fit of y = A x by linear programming; None if the LP fails."""
+    k, n = A.shape
+    c = np.zeros(n + 1)
+    c[-1] = 1.0
+    ones = np.ones((k, 1))
+    A_ub = np.vstack([np.hstack([A, -ones]), np.hstack([-A, -ones])])
+    b_ub = np.concatenate([y, -y])
+    res = so.linprog(
+        c, A_ub=A_ub, b_ub=b_ub, bounds=[(None, None)] * n + [(0, None)], method="highs"
+    )
+    return res.x[:n] if res.status == 0 else None
+
+
+def lms_search(
+    A: np.ndarray,
+    y: np.ndarray,
+    h: int,
+    rng: np.random.Generator,
+    *,
+    n_subsets: int = 3000,
+    exhaustive_limit: int = EXHAUSTIVE_LIMIT,
+    intercept_adjust: bool = True,
+    chebyshev: bool = True,
+) -> tuple[np.ndarray, float, int, bool, np.ndarray]:
+    """Raw LMS fit: (coefficients, h-th smallest squared residual, subsets tried, exhaustive,
+    best elemental subset (p,) — the Forward Search's starting units)."""
+    coef, idx, exhaustive = candidate_fits(A, y, n_subsets, rng, exhaustive_limit=exhaustive_limit)
+    icol = _intercept_column(A) if intercept_adjust else None
+    crit, coef = lms_criterion(A, y, coef, h, icol)
+    # first subset (in enumeration order) within rounding of the minimum: ties are common
+    i = int(np.flatnonzero(crit <= crit.min() * (1 + 1e-12))[0])
+    best, best_crit, best_subset = coef[i], float(crit[i]), idx[i]
+    if chebyshev:
+        for _ in range(50):
+            r2 = (y - A @ best) ** 2
+            sel = np.argpartition(r2, h - 1)[:h]
+            cand = _chebyshev_fit(A[sel], y[sel])
+            if cand is None:
+                break
+            cc, cand_adj = lms_criterion(A, y, cand[None, :], h, icol)
+            if not cc[0] < best_crit * (1 - 1e-12):
+                break
+            best, best_crit = cand_adj[0], float(cc[0])
+    return best, best_crit, coef.shape[0], exhaustive, best_subset
+
+
+def reweight(
+    A: np.ndarray, y: np.ndarray, raw: np.ndarray, *, cutoff: float = 2.5, max_iter: int = 100
+) -> tuple[np.ndarray, np.ndarray, float, float, int]:
+    """Reweighting of eq 12-14: (params, 0/1 weights, final scale, S, iterations)."""
+    m, n = A.shape
+    r = y - A @ raw
+    s0 = lms_scale(r, n)
+    if s0 <= 0:
+        w = np.abs(r) <= 1e-12 * max(1.0, float(np.max(np.abs(y))))
+        s = 0.0
+        it = 0
+    else:
+        w = np.abs(r) < cutoff * s0
+        s = s0
+        it = 0
+        while it < max_iter:
+            it += 1
+            dof = w.sum() - n
+            if dof <= 0:
+                break
+            s = float(np.sqrt(np.sum(r[w] ** 2) / dof))
+            if s <= 0:
+                break
+            w_new = np.abs(r) < cutoff * s
+            if np.array_equal(w_new, w):
+                break
+            w = w_new
+    if w.sum() < n:
+        w = np.ones(m, dtype=bool)
+    params = wls(A[w], y[w])
+    e = y - A @ params
+    dof = w.sum() - n
+    scale = float(np.sqrt(np.sum(e[w] ** 2) / dof)) if dof > 0 else 0.0
+    return params, w, scale, s, it
+
+
+def _prepare(A, y, weights):
+    A, y = check_design(A, y)
+    m, n = A.shape
+    if m <= n:
+        raise InputError(f"need more observations (m = {m}) than unknowns (n = {n})")
+    if weights is None:
+        sw = np.ones(m)
+    else:
+        w = np.asarray(weights, dtype=float)
+        if w.shape != (m,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
+            raise InputError(f"weights must be {m} finite positive numbers")
+        sw = np.sqrt(w)
+    Aw, yw = A * sw[:, None], y * sw
+    check_rank(Aw)
+    return A, y, Aw, yw, sw
+
+
+def _result(method, A, y, sw, Aw, yw, raw, objective, raw_scale, h, n_sub, exhaustive, cutoff,
+            extra: dict[str, Any]) -> RobustResult:
+    params, w, scale, s_rew, it = reweight(Aw, yw, raw, cutoff=cutoff)
+    extras = {
+        "h": h,
+        "objective": objective,
+        "raw_params": raw,
+        "raw_scale": raw_scale,
+        "reweight_scale": s_rew,
+        "n_subsets": n_sub,
+        "exhaustive": exhaustive,
+        "cutoff": cutoff,
+    }
+    extras.update(extra)
+    return RobustResult(
+        method=method,
+        params=params,
+        residuals=y - A @ params,
+        weights=w.astype(float),
+        outliers=~w,
+        scale=scale,
+        iterations=it,
+        converged=True,
+        extras=extras,
+    )
+
+
+def lms(
+    A: np.ndarray,
+    y: np.ndarray,
+    *,
+    weights: np.ndarray | None = None,
+    h: int | float | None = None,
+    check_h: bool = True,
+    n_subsets: int = 3000,
+    exhaustive_limit: int = EXHAUSTIVE_LIMIT,
+    intercept_adjust: bool = True,
+    chebyshev: bool = True,
+    cutoff: float = 2.5,
+    seed: int | None = 0,
+) -> RobustResult:
+    """Least Median of Squares with Rousseeuw-Leroy reweighting (eq 11-14); see module doc."""
+    A, y, Aw, yw, sw = _prepare(A, y, weights)
+    m, n = A.shape
+    hh = resolve_h(h, m, n, check=check_h)
+    rng = np.random.default_rng(seed)
+    raw, crit, n_sub, exhaustive, subset = lms_search(
+        Aw, yw, hh, rng, n_subsets=n_subsets, exhaustive_limit=exhaustive_limit,
+        intercept_adjust=intercept_adjust, chebyshev=chebyshev,
+    )
+    s0 = lms_scale(yw - Aw @ raw, n)
+    return _result("lms", A, y, sw, Aw, yw, raw, crit, s0, hh, n_sub, exhaustive, cutoff,
+                   {"best_subset": subset})
+
+
+def lts_raw_scale(objective: float, h: int, m: int) -> float:
+    """sqrt(objective / h / c), c = 1 - 2 (m/h) q phi(q), q = Phi^-1((h + m)/(2m)) (ltsReg's
+    consistency factor for the normal, without its small-sample correction)."""
+    q = stats.norm.ppf((h + m) / (2.0 * m))
+    c = 1.0 - 2.0 * (m / h) * q * stats.norm.pdf(q)
+    return float(np.sqrt(objective / h / c))
+
+
+def lts(
+    A: np.ndarray,
+    y: np.ndarray,
+    *,
+    weights: np.ndarray | None = None,
+    h: int | float | None = None,
+    n_starts: int | None = None,
+    n_csteps: int = 2,
+    n_best: int = 10,
+    nested_threshold: int = 1500,
+    exhaustive_limit: int = EXHAUSTIVE_LIMIT,
+    cutoff: float = 2.5,
+    seed: int | None = 0,
+) -> RobustResult:
+    """Least Trimmed Squares by FAST-LTS with Rousseeuw-Leroy reweighting; see module doc.
+
+    ``n_starts`` (random elemental starts) defaults to FAST-LTS's 500 above ``nested_threshold``
+    observations and to 3000 below it, where the extra starts cost milliseconds and make hitting
+    the global optimum of small awkward data sets (aircraft, hbk) far more likely.
+    """
+    A, y, Aw, yw, sw = _prepare(A, y, weights)
+    m, n = A.shape
+    hh = resolve_h(h, m, n)
+    rng = np.random.default_rng(seed)
+    if n_starts is None:
+        n_starts = 500 if m > nested_threshold else 3000
+    raw, obj, n_sub, exhaustive = fast_lts(
+        Aw, yw, hh, rng, n_starts=n_starts, n_csteps=n_csteps, n_best=n_best,
+        nested_threshold=nested_threshold, exhaustive_limit=exhaustive_limit,
+    )
+    return _result("lts", A, y, sw, Aw, yw, raw, obj, lts_raw_scale(obj, hh, m), hh, n_sub,
+                   exhaustive, cutoff, {})
+
+
+__all__ = [
+    "c_steps",
+    "fast_lts",
+    "h_bounds",
+    "lms",
+    "lms_criterion",
+    "lms_search",
+    "lts",
+    "lts_objective",
+    "lts_raw_scale",
+    "random_subsets",
+    "resolve_h",
+    "reweight",
+]

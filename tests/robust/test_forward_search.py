@@ -1,0 +1,162 @@
+"""Forward Search against FSDA's documented results, its envelope formula and a naive search.
+
+FSDA (FSR with its defaults: LMS start, envelopes of the minimum deletion residual, two-stage
+signal rules): wool (untransformed) -> outliers 10 11 13 19 20 21 22 23 25 with a signal at
+m = 17 (r_min(17, 27) above the 99.999 % envelope); stars -> 11 20 30 34 (1-based).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from tmmkit.errors import InputError, SingularMatrixError
+from tmmkit.robust import fit
+from tmmkit.robust.forward_search import forward_search, plot_monitoring
+from tmmkit.robust.fs_envelopes import QUANTILES, mdr_envelopes, mdr_levels
+
+
+def load_fsda(shared_data, name):
+    d = np.loadtxt(shared_data / "fsda" / f"{name}.txt")
+    return np.column_stack([np.ones(len(d)), d[:, :-1]]), d[:, -1]
+
+
+def test_wool_fsda(shared_data):
+    A, y = load_fsda(shared_data, "wool")
+    r = fit(A, y, "forward-search")
+    assert list(r.outlier_indices + 1) == [10, 11, 13, 19, 20, 21, 22, 23, 25]
+    assert r.extras["signal_m"] == 17
+    assert r.extras["stop_m"] == 18
+    mon = r.extras["monitoring"]
+    k17 = np.flatnonzero(mon[:, 0] == 17)[0]
+    assert mon[k17, 1] > r.extras["envelopes"][0.99999][k17]
+
+
+def test_stars_fsda(shared_data):
+    A, y = load_fsda(shared_data, "stars")
+    r = forward_search(A, y)
+    assert list(r.outlier_indices + 1) == [11, 20, 30, 34]
+    # params = LS on the 43 clean units
+    keep = ~r.outliers
+    ls = np.linalg.lstsq(A[keep], y[keep], rcond=None)[0]
+    assert np.allclose(r.params, ls, rtol=1e-10)
+
+
+def test_envelopes_match_fsda_f_formula():
+    # FSDA's FSRenvmdr written with the F quantile, against our beta-quantile form
+    N, p, init = 150, 4, 13
+    probs = np.array(QUANTILES)
+    m = np.arange(init, N, dtype=float)[:, None]
+    f = stats.f.ppf(1 - probs, 2 * (N - m), 2 * (m + 1))
+    q = (m + 1) / (m + 1 + (N - m) * f)
+    t = np.abs(stats.t.ppf(0.5 * (1 + q), m - p))
+    a = stats.norm.ppf(0.5 * (1 + m / N))
+    corr = 1 - 2 * (N / m) * a * stats.norm.pdf(a)
+    ref = t / np.sqrt(corr)
+    env = mdr_envelopes(N, p, init, probs)
+    assert np.allclose(env, ref, rtol=1e-10)
+    lv = mdr_levels(env[:, 2], N, p, m[:, 0])
+    assert np.allclose(lv, probs[2], atol=1e-10)
+
+
+def test_envelopes_monte_carlo():
+    # median of r_min(m, N) over null searches vs the 50 % envelope
+    N, _p, sims = 60, 2, 120
+    rng = np.random.default_rng(4)
+    x = rng.normal(size=N)
+    A = np.column_stack([np.ones(N), x])
+    curves = np.array([
+        forward_search(A, rng.normal(size=N), seed=s).extras["monitoring"][:, 1]
+        for s in range(sims)
+    ])
+    r = forward_search(A, rng.normal(size=N))
+    env50 = r.extras["envelopes"][0.5]
+    mgrid = r.extras["monitoring"][:, 0]
+    sel = (mgrid >= 20) & (mgrid <= N - 3)
+    med = np.median(curves, axis=0)
+    assert np.allclose(med[sel], env50[sel], rtol=0.12)
+
+
+def test_incremental_updates_equal_naive_refits():
+    rng = np.random.default_rng(8)
+    N = 120
+    A = np.column_stack([np.ones(N), rng.normal(size=(N, 3))])
+    y = A @ [1.0, -2.0, 0.5, 1.5] + rng.normal(size=N)
+    y[:15] += 6
+    r = forward_search(A, y, refactor_every=10_000)
+    traj = r.extras["coef_trajectory"]
+    mon = dict(map(tuple, r.extras["monitoring"]))
+    for row in range(len(traj) - 1):
+        k, b = int(traj[row, 0]), traj[row, 1:]
+        e2 = (y - A @ b) ** 2
+        nxt = np.argsort(e2, kind="stable")[: k + 1]
+        b_naive = np.linalg.lstsq(A[nxt], y[nxt], rcond=None)[0]
+        assert np.allclose(traj[row + 1, 1:], b_naive, rtol=1e-8, atol=1e-10)
+        if k + 1 < N:
+            s2 = np.sum((y[nxt] - A[nxt] @ b_naive) ** 2) / (k + 1 - 4)
+            out = np.setdiff1d(np.arange(N), nxt)
+            P = np.linalg.inv(A[nxt].T @ A[nxt])
+            h = np.einsum("ij,jk,ik->i", A[out], P, A[out])
+            d = np.abs(y[out] - A[out] @ b_naive) / np.sqrt(s2 * (1 + h))
+            assert mon[k + 1] == pytest.approx(d.min(), rel=1e-8)
+    assert r.outliers[:15].sum() >= 13 and r.outliers[15:].sum() <= 3
+
+
+def test_t_rule_and_outputs(shared_data, tmp_path):
+    A, y = load_fsda(shared_data, "stars")
+    r = forward_search(A, y, rule="t", t_prob=0.999)
+    k = r.extras["stop_m"]
+    mon = r.extras["monitoring"]
+    thr = stats.t.ppf(0.999, mon[:, 0] - 2 - 1)
+    first = int(mon[np.flatnonzero(mon[:, 1] > thr)[0], 0])
+    assert k == first
+    assert r.outliers.sum() == A.shape[0] - k
+    assert sorted(r.extras["entry_order"]) == list(range(A.shape[0]))
+    assert r.extras["scale_trajectory"].shape[1] == 2
+    path = plot_monitoring(forward_search(A, y), tmp_path / "mon.png")
+    assert path.stat().st_size > 1000
+
+
+def test_lts_start_and_bad_input(shared_data):
+    A, y = load_fsda(shared_data, "stars")
+    r = forward_search(A, y, start="lts", m0=3)
+    assert list(r.outlier_indices + 1) == [11, 20, 30, 34]
+    with pytest.raises(InputError):
+        forward_search(A[:4], y[:4])
+    with pytest.raises(InputError):
+        forward_search(A, y, rule="nope")
+    B = np.column_stack([A, 2 * A[:, 1]])
+    with pytest.raises(SingularMatrixError):
+        forward_search(B, y)
+
+
+def test_speed_medium():
+    import time
+
+    rng = np.random.default_rng(1)
+    N = 2000
+    A = np.column_stack([np.ones(N), rng.normal(size=(N, 4))])
+    y = A @ [1.0, 2.0, -1.0, 0.5, 3.0] + rng.normal(size=N)
+    y[:100] += 8
+    t = time.perf_counter()
+    r = forward_search(A, y)
+    assert time.perf_counter() - t < 10
+    assert r.outliers[:100].all()
+    assert r.outliers[100:].mean() < 0.01
+
+
+@pytest.mark.parametrize("seed,n,frac,shift", [(0, 3000, 0.05, 8.0), (1, 1500, 0.2, 5.0)])
+def test_fast_resuperimposition_equals_literal(seed, n, frac, shift):
+    from tmmkit.robust.fs_envelopes import fsr_signal
+
+    rng = np.random.default_rng(seed)
+    A = np.column_stack([np.ones(n), rng.normal(size=(n, 3))])
+    y = A @ [1.0, 2.0, -1.0, 0.5] + rng.normal(size=n)
+    y[: int(frac * n)] += shift
+    r = forward_search(A, y)
+    mon, init = r.extras["monitoring"][:, 1], r.extras["init"]
+    slow = fsr_signal(mon, n, 4, init, fast=False)
+    fast = fsr_signal(mon, n, 4, init, fast=True)
+    assert slow.signal_m >= 0.6 * n + 1  # the fast path is in use
+    assert (slow.signal_m, slow.stop_m, slow.reason) == (fast.signal_m, fast.stop_m, fast.reason)

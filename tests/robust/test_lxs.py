@@ -1,0 +1,160 @@
+"""LMS and LTS against R: robustbase::ltsReg (FAST-LTS) and MASS::lqs (exhaustive LMS).
+
+References: /shared/data/robust/*.json (R 4.2, robustbase 0.95, MASS 7.3). ltsReg's raw_objective
+is the sum of its h smallest squared residuals; MASS's lms_crit is the q-th smallest squared
+residual with q = [(m + 1)/2] (recomputed below from lqs's own coefficients to pin the definition).
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from tmmkit.errors import InputError, SingularMatrixError
+from tmmkit.io.tables import read_table
+from tmmkit.robust import fit
+from tmmkit.robust.lxs import c_steps, h_bounds, lms, lts, lts_objective, lts_raw_scale, resolve_h
+from tmmkit.robust.subsets import candidate_fits, elemental_subsets, random_subsets
+
+DATASETS = ["stackloss", "hbk", "starsCYG", "wood", "salinity", "coleman", "delivery", "aircraft",
+            "NOxEmissions"]
+
+
+def load(shared_data, name):
+    d = read_table(shared_data / "robust" / f"{name}.csv").data
+    ref = json.loads((shared_data / "robust" / f"{name}.json").read_text())
+    return np.column_stack([np.ones(len(d)), d[:, :-1]]), d[:, -1], ref
+
+
+@pytest.mark.parametrize("name", DATASETS)
+def test_lts_reaches_ltsreg_objective(shared_data, name):
+    A, y, ref = load(shared_data, name)
+    h = ref["ltsReg"]["h"]
+    assert resolve_h(0.5, *A.shape) == h  # ltsReg's alpha = 0.5
+    r = lts(A, y, h=h, seed=0)
+    assert r.extras["h"] == h
+    assert r.extras["objective"] <= ref["ltsReg"]["raw_objective"] * (1 + 1e-9)
+    # the reported objective is what it says: the sum of the h smallest squared raw residuals
+    raw_r2 = np.sort((y - A @ r.extras["raw_params"]) ** 2)
+    assert r.extras["objective"] == pytest.approx(raw_r2[:h].sum(), rel=1e-12)
+
+
+@pytest.mark.parametrize("name", [n for n in DATASETS if n != "NOxEmissions"])
+def test_lms_no_worse_than_exhaustive_lqs(shared_data, name):
+    A, y, ref = load(shared_data, name)
+    q = ref["lqs"]
+    m = A.shape[0]
+    quantile = (m + 1) // 2
+    # pin MASS's criterion: the [(m+1)/2]-th smallest squared residual of lqs's own fit
+    r2 = np.sort((y - A @ np.array(q["lms_coef"])) ** 2)
+    assert r2[quantile - 1] == pytest.approx(q["lms_crit"], rel=1e-9)
+    if not q["exact"]:
+        pytest.skip("lqs was not exhaustive on this data set")
+    r = lms(A, y, h=quantile, check_h=False, exhaustive_limit=50_000)
+    assert r.extras["exhaustive"]
+    assert r.extras["objective"] <= q["lms_crit"] * (1 + 1e-9)
+    mine = np.sort((y - A @ r.extras["raw_params"]) ** 2)
+    assert r.extras["objective"] == pytest.approx(mine[quantile - 1], rel=1e-12)
+
+
+def test_lts_raw_scale_matches_ltsreg_at_large_n(shared_data):
+    # robustbase's raw scale = sqrt(obj/h) x normal consistency x small-sample factor; at
+    # n = 8088 the small-sample factor is below 1 %, so the consistency factor is what is tested.
+    A, _y, ref = load(shared_data, "NOxEmissions")
+    lr = ref["ltsReg"]
+    s = lts_raw_scale(lr["raw_objective"], lr["h"], A.shape[0])
+    assert s == pytest.approx(lr["raw_scale"], rel=0.01)
+
+
+def test_h_bounds_and_errors():
+    assert h_bounds(20, 3) == (11, 16)
+    assert resolve_h(None, 20, 3) == 12
+    rng = np.random.default_rng(0)
+    A = np.column_stack([np.ones(20), rng.normal(size=(20, 2))])
+    y = rng.normal(size=20)
+    with pytest.raises(InputError, match=r"h = 10 is outside.*11 <= h <= 16"):
+        lts(A, y, h=10)
+    with pytest.raises(InputError, match="h = 17"):
+        lms(A, y, h=17)
+    with pytest.raises(InputError):
+        lts(A[:3], y[:3])
+    B = np.column_stack([np.ones(20), A[:, 1], 2 * A[:, 1]])
+    with pytest.raises(SingularMatrixError):
+        lts(B, y)
+    with pytest.raises(SingularMatrixError):
+        lms(B, y)
+
+
+def test_subsets_enumeration_and_random():
+    idx, exh = elemental_subsets(8, 3, 10, np.random.default_rng(0))
+    assert exh and idx.shape == (56, 3)
+    assert len({tuple(r) for r in idx}) == 56
+    r = random_subsets(1000, 4, 500, np.random.default_rng(1))
+    assert r.shape == (500, 4) and all(len(set(row)) == 4 for row in r)
+    # singular subsets are filtered: a duplicated design row makes pairs singular
+    A = np.column_stack([np.ones(6), [0.0, 0.0, 1.0, 2.0, 3.0, 4.0]])
+    _coef, idx, exh = candidate_fits(A, np.arange(6.0), 100, np.random.default_rng(0))
+    assert exh and idx.shape[0] == 14  # C(6,2) = 15 minus the pair {0, 1}
+
+
+def test_csteps_never_increase_objective():
+    rng = np.random.default_rng(5)
+    A = np.column_stack([np.ones(300), rng.normal(size=(300, 3))])
+    y = A @ [1.0, 2.0, -1.0, 0.5] + rng.normal(size=300)
+    y[:60] += 10
+    coef, _, _ = candidate_fits(A, y, 50, rng)
+    before = lts_objective(A, y, coef, 152)
+    after_coef, after, _ = c_steps(A, y, coef, 152, 3)
+    assert np.all(after <= before * (1 + 1e-12))
+    assert np.allclose(after, lts_objective(A, y, after_coef, 152))
+
+
+def _truncated_fixed_point(c=2.5):
+    """x with x^2 = var of N(0,1) truncated at +-c x: the limit of iterating eq 14 (no
+    consistency factor), S -> x sigma."""
+    from scipy import optimize, stats
+
+    def g(x):
+        t = c * x
+        return x * x - (1 - 2 * t * stats.norm.pdf(t) / (2 * stats.norm.cdf(t) - 1))
+
+    return optimize.brentq(g, 0.5, 1.0)
+
+
+def test_reweighting_monte_carlo():
+    # 20 % gross outliers: all flagged; false alarms ~ P(|z| > 2.5 x) ~ 1.2-2 %; S -> x sigma
+    rng = np.random.default_rng(11)
+    m = 4000
+    A = np.column_stack([np.ones(m), rng.normal(size=(m, 2))])
+    e = rng.normal(scale=0.5, size=m)
+    bad = np.zeros(m, dtype=bool)
+    bad[: m // 5] = True
+    e[bad] += rng.choice([-1, 1], bad.sum()) * rng.uniform(5, 20, bad.sum())
+    y = A @ [3.0, 1.0, -2.0] + e
+    for method in ("lts", "lms"):
+        r = fit(A, y, method)
+        assert r.outliers[bad].all()
+        fa = r.outliers[~bad].mean()
+        assert 0.004 < fa < 0.025, (method, fa)
+        assert r.extras["reweight_scale"] == pytest.approx(0.5 * _truncated_fixed_point(), rel=0.03)
+        assert np.allclose(r.params, [3.0, 1.0, -2.0], atol=0.05)
+        assert set(np.unique(r.weights)) <= {0.0, 1.0}
+
+
+def test_lts_large_n_is_fast_and_correct():
+    import time
+
+    rng = np.random.default_rng(2)
+    m = 100_000
+    A = np.column_stack([np.ones(m), rng.normal(size=(m, 4))])
+    beta = np.array([1.0, 2.0, -1.0, 0.5, 3.0])
+    y = A @ beta + rng.normal(size=m)
+    y[: m // 5] += rng.uniform(10, 30, m // 5)
+    t = time.perf_counter()
+    r = lts(A, y)
+    elapsed = time.perf_counter() - t
+    assert elapsed < 20.0
+    assert np.allclose(r.params, beta, atol=0.03)
+    assert r.outliers[: m // 5].mean() > 0.99
