@@ -57,4 +57,6 @@ def fit(
     return method_function(method)(A, y, weights=weights, **options)
 
 
-__all__ = ["METHODS", "RobustResult", "fit", "method_function"]
+from tmmkit.robust.estimator import RobustRegressor  # noqa: E402 (needs fit above)
+
+__all__ = ["METHODS", "RobustRegressor", "RobustResult", "fit", "method_function"]
