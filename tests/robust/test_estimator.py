@@ -35,7 +35,7 @@ def test_works_inside_sklearn_model_selection():
     est = RobustRegressor("huber", tuning=1.345)
     c = clone(est)
     assert c.get_params() == est.get_params()
-    scores = cross_val_score(RobustRegressor("mm"), X[10:], y[10:], cv=3)
+    scores = cross_val_score(RobustRegressor("hampel"), X[10:], y[10:], cv=3)
     assert np.all(scores > 0.99)
 
 

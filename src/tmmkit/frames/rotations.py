@@ -164,6 +164,6 @@ def _check_rotation(R: np.ndarray) -> np.ndarray:
     R = np.asarray(R, dtype=float)
     if R.shape != (3, 3):
         raise InputError(f"a rotation matrix must be 3 x 3, got {R.shape}")
-    if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+    if np.max(np.abs(R @ R.T - np.eye(3))) > 1e-6 or np.linalg.det(R) < 0:
         raise InputError("the matrix is not a proper rotation (R R' != I or det R < 0)")
     return R
