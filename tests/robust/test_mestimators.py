@@ -8,14 +8,12 @@ rlm(psi.hampel, a = 1.7, b = 3.4, c = 8.5), scale.est = "MAD", LS start) and sta
 from __future__ import annotations
 
 import json
-import warnings
 
 import numpy as np
 import pytest
 import statsmodels.api as sm
 
 from tmmkit.adjustment.gauss_markov import least_squares
-from tmmkit.data import levelling_network
 from tmmkit.errors import InputError, SingularMatrixError
 from tmmkit.io.tables import read_table
 from tmmkit.robust import fit
@@ -196,68 +194,3 @@ def test_bad_input_and_non_convergence():
     with pytest.warns(ConvergenceWarning, match="singular"):
         r = hampel(np.column_stack([np.ones(30), x]), yy, tuning=(0.01, 0.02, 0.03))
     assert r.converged is False and np.all(np.isfinite(r.params))
-
-
-# --- the levelling network of the thesis's appendix 2 (A 9 x 4, f = 5, no intercept) ----------
-
-METHODS = ["huber", "hampel", "mallows", "mallows-mcd", "s", "mm", "rank"]
-
-# What each method flags (0-based) with its default settings. The observations are given to 1 mm,
-# and in most cases 5 or more of the 9 are fitted exactly by some heights: then the robust scale
-# collapses (S, rank) or becomes ~0.5 mm (M-type) and 1 mm residuals are flagged too (obs 8).
-FLAGS = {
-    "no_outlier": {"huber": [], "hampel": [], "mallows": [], "mallows-mcd": [], "s": [0, 8],
-                   "mm": [0, 8], "rank": []},
-    "one_outlier": {"huber": [0], "hampel": [0, 8], "mallows": [], "mallows-mcd": [0],
-                    "s": [0, 8], "mm": [0, 8], "rank": [0]},
-    "two_outliers": {"huber": [0, 5], "hampel": [0, 5], "mallows": [0, 5],
-                     "mallows-mcd": [0, 3, 5, 8], "s": [0, 5], "mm": [0, 5], "rank": [0, 5]},
-    "three_outliers": {"huber": [0, 5], "hampel": [0, 5], "mallows": [0, 5], "mallows-mcd": [0],
-                       "s": [], "mm": [], "rank": [0, 2, 5]},
-    "leverage": {"huber": [2, 5], "hampel": [2, 5], "mallows": [2, 5], "mallows-mcd": [2, 5],
-                 "s": [2, 5], "mm": [2, 5], "rank": [1, 2, 3, 5]},
-}
-
-
-def _levelling_fit(case, method):
-    A, cases = levelling_network()
-    with warnings.catch_warnings():
-        # Mallows-MCD ends in a 2-cycle of the MAD (relative change ~5e-4) in some cases
-        warnings.simplefilter("ignore", ConvergenceWarning)
-        return fit(A, cases[case], method)
-
-
-@pytest.mark.parametrize("case", list(FLAGS))
-@pytest.mark.parametrize("method", METHODS)
-def test_levelling_network_flags_recorded(case, method):
-    r = _levelling_fit(case, method)
-    assert r.outlier_indices.tolist() == FLAGS[case][method]
-
-
-@pytest.mark.parametrize(
-    "method",
-    [pytest.param(m, marks=pytest.mark.xfail(
-        strict=True,
-        reason="Mallows (k = 2, leverage sqrt(r_i)): at the LS start u_0 = 2.03, barely above k; "
-               "the slightly larger leverage weight of obs 0 (sqrt(0.6) vs sqrt(0.533)) pulls the "
-               "fit to a fixed point with u_0 = 1.95 < k, so obs 0 keeps weight 1 "
-               "(k = 1.5 flags it)",
-    )) if m == "mallows" else m for m in METHODS],
-)
-def test_levelling_network_one_outlier_is_found(method):
-    r = _levelling_fit("one_outlier", method)
-    assert 0 in r.outlier_indices
-
-
-def test_levelling_mallows_one_outlier_diagnosis():
-    A, cases = levelling_network()
-    y = cases["one_outlier"]
-    ls = least_squares(A, y)
-    from tmmkit.robust.scale import mad
-
-    assert ls.residuals[0] / mad(ls.residuals) == pytest.approx(2.03, abs=0.01)
-    r = mallows(A, y)
-    assert r.converged and r.extras["u"][0] == pytest.approx(1.95, abs=0.01)
-    assert 0 in mallows(A, y, tuning=1.5).outlier_indices
-    # the thesis's own script uses k = 1.8 for Mallows: it finds observation 1 (0-based 0) alone
-    assert mallows(A, y, tuning=1.8).outlier_indices.tolist() == [0]

@@ -137,7 +137,7 @@ def irls(
     *,
     p: np.ndarray,
     scale: str | float | Callable[[np.ndarray], float] = "mad",
-    leverage: np.ndarray | None = None,
+    leverage: np.ndarray | Callable[[np.ndarray], np.ndarray] | None = None,
     x0: np.ndarray | None = None,
     tol: float = 1e-8,
     max_iter: int = 500,
@@ -154,7 +154,9 @@ def irls(
         observations with p > 0: ``"mad"`` (eq 3, about the median), ``"mad0"`` (about zero,
         MASS::rlm), ``"rlm"`` (MAD0 with rlm's rounded 0.6745, to replay rlm's iterates) or a
         callable; or a positive number: a FIXED scale (the M-step of MM).
-    leverage : fixed leverage weights l_i (Mallows GM), default ones.
+    leverage : fixed leverage weights l_i (Mallows GM), default ones; or a callable
+        l(w) of the previous step's total weights w (the thesis's Mallows recomputes the
+        redundancy numbers from the current weights at every step).
     x0 : start; default the weighted least-squares fit (P0 = a priori weights).
     criterion : ``"scale-params"`` or ``"residuals"`` (see the module docstring).
     """
@@ -162,7 +164,9 @@ def irls(
     if criterion not in CRITERIA:
         raise InputError(f"unknown criterion {criterion!r}; expected one of {', '.join(CRITERIA)}")
     sqrt_p = np.sqrt(p)
-    lev = np.ones_like(p) if leverage is None else leverage
+    lev_of = leverage if callable(leverage) else None
+    lev = np.ones_like(p) if leverage is None or lev_of is not None else leverage
+    w = p
     fixed = not (isinstance(scale, str) or callable(scale))
     if fixed and not (np.isfinite(scale) and scale > 0):
         raise InputError(f"a fixed scale must be a positive number, got {scale!r}")
@@ -183,6 +187,8 @@ def irls(
             break
         u = sqrt_p * e / s
         step_weights = omega(u)
+        if lev_of is not None:
+            lev = lev_of(w)
         w = p * lev * step_weights
         try:
             x_new = wls(A, y, w)

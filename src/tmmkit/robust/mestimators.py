@@ -193,8 +193,14 @@ def _mallows(
     _check_common(scale, flag, cutoff)
     out = irls(A, y, partial(huber_weight, k=k), p=p, scale=scale, leverage=leverage, tol=tol,
                max_iter=max_iter, method=method, criterion=criterion)
+    # a leverage recomputed at every step (callable) is filled in by the caller
+    fixed_leverage = 1.0 if callable(leverage) else leverage
     return _result(method, out, p, flag, cutoff, k,
-                   {"tuning": k, "scale_kind": scale, "leverage": leverage, **extras})
+                   {"tuning": k, "scale_kind": scale, "leverage": fixed_leverage, **extras})
+
+
+THESIS_MALLOWS_K = 1.8
+"""Huber constant of the thesis's Mallows script (Fig 94: ``ahuber = 1.8``)."""
 
 
 def mallows(
@@ -202,7 +208,8 @@ def mallows(
     y: np.ndarray,
     *,
     weights: np.ndarray | None = None,
-    tuning: float = HUBER_K,
+    tuning: float | None = None,
+    variant: str = "standard",
     scale: str = "mad",
     tol: float = 1e-8,
     max_iter: int = 500,
@@ -212,17 +219,35 @@ def mallows(
 ) -> RobustResult:
     """Mallows GM-estimate with leverage weights sqrt(r_i) (thesis Tab 2, eq 5-6).
 
-    r_i are the redundancy numbers of the (a priori weighted) LS fit. ``RobustResult.weights`` is
-    l_i min(1, k/|u|); ``extras["leverage"]`` the l_i; the outlier flag uses min(1, k/|u|) only.
-    The default k = 2 is the spec's (Tab 2); the thesis's MATLAB script runs Mallows with
-    k = 1.8 (``tuning=1.8``), which on the levelling network's one-outlier case is the
-    difference between missing and finding observation 1.
+    ``variant="standard"``: k = 2 (the spec's Tab 2) and r_i the redundancy numbers of the
+    (a priori weighted) LS fit, fixed. ``variant="thesis"``: as the thesis's MATLAB script
+    (Fig 94): k = 1.8 and the redundancy numbers recomputed at every step from the current
+    weights, R = I - P A (A'PA)^-1 A' (eq 6 with P the previous step's weights). ``tuning``
+    overrides k in both. ``RobustResult.weights`` is l_i min(1, k/|u|); ``extras["leverage"]``
+    the final l_i; the outlier flag uses min(1, k/|u|) only. On the levelling network's
+    one-outlier case the standard variant misses observation 1 (u = 1.95 < 2 at its fixed
+    point) and the thesis's finds it.
     """
+    if variant not in ("standard", "thesis"):
+        raise InputError(f"unknown Mallows variant {variant!r}; expected 'standard' or 'thesis'")
     A, y, p = check_inputs(A, y, weights)
+    k = tuning if tuning is not None else (THESIS_MALLOWS_K if variant == "thesis" else HUBER_K)
     r = least_squares(A, y, weights=p).redundancy_numbers
     lev = np.sqrt(np.clip(r, 0.0, 1.0))
-    return _mallows("mallows", A, y, p, lev, tuning, scale, tol, max_iter, flag, cutoff,
-                    criterion, {"redundancy_numbers": r})
+    if variant == "standard":
+        return _mallows("mallows", A, y, p, lev, k, scale, tol, max_iter, flag, cutoff,
+                        criterion, {"redundancy_numbers": r, "variant": variant})
+
+    def current_leverage(w: np.ndarray) -> np.ndarray:
+        return np.sqrt(np.clip(least_squares(A, y, weights=w).redundancy_numbers, 0.0, 1.0))
+
+    res = _mallows("mallows", A, y, p, current_leverage, k, scale, tol, max_iter, flag, cutoff,
+                   criterion, {"variant": variant})
+    final = current_leverage(res.extras["total_weights"])
+    res.weights = np.where(p > 0, res.weights * final, 0.0)
+    res.extras["leverage"] = final
+    res.extras["redundancy_numbers"] = final**2
+    return res
 
 
 def design_columns(A: np.ndarray) -> np.ndarray:
