@@ -13,7 +13,7 @@ is the dispersion minimiser shifted along that direction so that the median of t
 0 (Hettmansperger & McKean). Without it every unknown is estimated by D alone.
 
 D is convex and piecewise linear in x, so its minimum is reached exactly:
-- up to ``max_pairs`` pairs (default 5000, i.e. m <= 100), by one linear program (HiGHS): with
+- up to ``max_pairs`` pairs (default 1000, i.e. m <= 45), by one linear program (HiGHS): with
   Wilcoxon scores D = sqrt(12)/(2(m+1)) sum_{i<j} |e_i - e_j|, an L1 fit of the pairwise
   differences (m(m-1)/2 rows); with sign scores D is the L1 fit with an intercept (m rows);
 - beyond, with Wilcoxon scores: IRLS with the weights of Tab 6, w_i = a(R(e_i)) / (e_i - med(e))
@@ -43,7 +43,7 @@ from tmmkit.robust.scale import mad
 
 SCORES = ("wilcoxon", "sign")
 DEFAULT_CUTOFF = 2.5
-MAX_PAIRS = 5_000
+MAX_PAIRS = 1_000
 
 
 def rank_scores(m: int, kind: str = "wilcoxon") -> np.ndarray:
