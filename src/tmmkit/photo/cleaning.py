@@ -1,0 +1,459 @@
+"""The source's tie point cleaning procedure (thesis 2.3, Fig 16) on the coplanarity model.
+
+1. The overlap area (the bounding box of the tie points in frame 1) is split into 3 x 3 zones;
+   2 tie points are drawn at random from each zone (up to 18).
+2. Of the C(18, 5) = 8568 combinations of 5, those spread over the zones are kept (at least 4
+   different zones, at least 2 zone rows and 2 zone columns), each is solved exactly (batched
+   Newton on the 5 coplanarity equations, :mod:`tmmkit.photo.batch`), and the best is chosen by
+   LMS (least median of squares, Rousseeuw 1984: the smallest h-th ordered squared residual)
+   or LTS (the smallest sum of the h smallest squared residuals). All subsets get a Newton
+   step from a robust start and are ranked on the zone points; the 50 best are solved to convergence and ranked on
+   all tie points (so that the choice reflects the whole pair). The first scale is the
+   Rousseeuw-Leroy S0 = 1.4826 (1 + 5/(n - p)) sqrt(med r^2) (eq 12 with its errata).
+3. From that clean start, RANSAC (the thesis's variant: the LMS reference subset, a residual
+   threshold, refit on the inliers until the set is stable) or the Forward Search (Atkinson &
+   Riani 2000; the subset grows by the smallest residuals, the minimum deletion residual of the
+   units outside (eq 15) is monitored against its envelope; the model is re-linearised every
+   ``RELINEARISE`` steps) runs over all tie points.
+4. The final Gauss-Helmert adjustment uses the inliers; reported per pair: outliers, RMS of the
+   inliers and of the outliers [px] (Tab 8-10), and clusters of outliers in the image (a tree in
+   the wind, a car: Fig 29) with their own RMS: single linkage on position and residual level.
+
+Residuals are |g| / |dg/dl| [px]: the length of the correction that makes a tie point coplanar.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+from scipy import stats
+
+from tmmkit.errors import InputError, NumericalError
+from tmmkit.photo.approx import eight_point, essential_candidates
+from tmmkit.photo.batch import solve_subsets, subset_residuals
+from tmmkit.photo.coplanarity import CoplanarityModel, image_vectors
+from tmmkit.photo.relor import (
+    RelativeOrientation,
+    adjust,
+    best_in_front,
+    check_tiepoints,
+    parametrisation_for,
+    params_from_relative,
+    relative_orientation,
+)
+from tmmkit.robust.scale import lms_scale
+
+METHODS = ("none", "lms", "lts", "lms+ransac", "lms+fs", "lts+ransac", "lts+fs")
+P = 5
+RELINEARISE = 10
+TOP_K = 50
+
+
+@dataclass
+class Cleaning:
+    """Outcome of :func:`clean_tiepoints`."""
+
+    method: str
+    inliers: np.ndarray
+    """Boolean mask of the tie points kept."""
+    lms_outliers: np.ndarray
+    """Tie points flagged by the LMS/LTS stage (before RANSAC / FS)."""
+    orientation: RelativeOrientation
+    """Final adjustment on the inliers."""
+    residuals_px: np.ndarray
+    """|g| / |dg/dl| [px] of every tie point under the final orientation."""
+    rms_inliers_px: float
+    rms_outliers_px: float
+    scale_px: float
+    """LMS first scale S0 [px]."""
+    reference_subset: np.ndarray
+    """The 5 tie points of the best LMS/LTS subset."""
+    zone_points: np.ndarray
+    n_subsets: int
+    n_subsets_solved: int
+    clusters: list[dict] = field(default_factory=list)
+    fs_monitor: dict | None = None
+    """Forward Search: subset sizes m, minimum deletion residual, 99 % and 99.9 % envelopes."""
+
+    @property
+    def outliers(self) -> np.ndarray:
+        return np.flatnonzero(~self.inliers)
+
+    def to_dict(self) -> dict:
+        d = self.orientation.to_dict()
+        d.update({
+            "clean": self.method,
+            "n_tiepoints": len(self.inliers),
+            "n_inliers": int(self.inliers.sum()),
+            "inliers": np.flatnonzero(self.inliers).tolist(),
+            "outliers": self.outliers.tolist(),
+            "lms_outliers": np.flatnonzero(self.lms_outliers).tolist(),
+            "rms_inliers_px": self.rms_inliers_px,
+            "rms_outliers_px": self.rms_outliers_px,
+            "lms_scale_px": self.scale_px,
+            "reference_subset": self.reference_subset.tolist(),
+            "n_subsets": self.n_subsets,
+            "n_subsets_solved": self.n_subsets_solved,
+            "clusters": self.clusters,
+        })
+        return d
+
+
+def overlap_zones(xe1: np.ndarray, n_rows: int = 3, n_cols: int = 3) -> np.ndarray:
+    """Zone index (row * n_cols + col) of each tie point in the bounding box of frame 1."""
+    lo, hi = xe1.min(axis=0), xe1.max(axis=0)
+    span = np.where(hi > lo, hi - lo, 1.0)
+    col = np.minimum((n_cols * (xe1[:, 0] - lo[0]) / span[0]).astype(int), n_cols - 1)
+    row = np.minimum((n_rows * (hi[1] - xe1[:, 1]) / span[1]).astype(int), n_rows - 1)
+    return row * n_cols + col
+
+
+def pick_zone_points(zones: np.ndarray, per_zone: int, rng: np.random.Generator) -> np.ndarray:
+    """Up to ``per_zone`` random tie points from each zone (indices, sorted)."""
+    out = []
+    for z in np.unique(zones):
+        idx = np.flatnonzero(zones == z)
+        out.append(rng.choice(idx, min(per_zone, len(idx)), replace=False))
+    return np.sort(np.concatenate(out))
+
+
+@lru_cache(maxsize=8)
+def _all_combinations(k: int) -> np.ndarray:
+    return np.array(list(itertools.combinations(range(k), P)), dtype=np.int64).reshape(-1, P)
+
+
+def spread_combinations(zone_of: np.ndarray, n_cols: int = 3) -> np.ndarray:
+    """The 5-combinations (indices into ``zone_of``) with every point in a different zone,
+    spanning at least 2 zone rows and 2 zone columns (the thesis's pre-filter for spread)."""
+    combos = _all_combinations(len(zone_of))
+    z = zone_of[combos]
+    zs = np.sort(z, axis=1)
+    n_zones = 1 + np.sum(np.diff(zs, axis=1) != 0, axis=1)
+    rows, cols = z // n_cols, z % n_cols
+    keep = (n_zones == P) & (np.ptp(rows, axis=1) >= 1) & (np.ptp(cols, axis=1) >= 1)
+    return combos[keep]
+
+
+def _criterion(r2: np.ndarray, h: int, kind: str) -> np.ndarray:
+    part = np.partition(r2, h - 1, axis=-1)
+    if kind == "lms":
+        return part[..., h - 1]
+    return np.sum(part[..., :h], axis=-1)
+
+
+def _robust_start(l: np.ndarray, c: float, sig: np.ndarray, seed: int):
+    """(R, b) approximate values robust to wrong matches.
+
+    Candidates: the best of OpenCV's 5-point RANSAC decompositions (or the 8-point solution)
+    and, when the RANSAC inliers are (near) planar, the classical zero-rotation starts with the
+    base along x and along z. Each is refined by
+    a few iteratively reweighted Gauss-Helmert steps (Tukey's biweight, c = 4.685 MAD) and scored
+    by the median residual of the points in front of both cameras; a candidate with markedly
+    fewer points in front loses (on a planar facade the twin solution puts about half of the
+    points behind a camera).
+    """
+    v1, v2 = image_vectors(l[:, :2], c), image_vectors(l[:, 2:], c)
+    cands, mask = essential_candidates(l[:, :2], l[:, 2:], c, threshold_px=2.0, seed=seed,
+                                       return_mask=True, prob=0.99)
+    if not cands:
+        cands, mask = eight_point(v1, v2)[0], np.ones(len(l), dtype=bool)
+    first = best_in_front(cands, v1, v2)
+    cands = [first]
+    # The zero-rotation starts compete only where the essential matrix may be ambiguous: a
+    # (near) planar scene, where a homography explains most of the RANSAC inliers.
+    if _mostly_planar(l[mask]):
+        cands += [(np.eye(3), np.array([1.0, 0, 0])), (np.eye(3), np.array([0, 0, 1.0]))]
+    scored = []
+    for R0, b0 in cands:
+        try:
+            ro = _irls(l, c, sig, R0, b0, rounds=2 if len(cands) == 1 else 3)
+        except NumericalError:
+            continue
+        res = CoplanarityModel(ro.param, c).point_residuals(ro.params, l)
+        front = ro.in_front
+        scored.append((float(np.mean(front)), float(np.median(res[front])) if front.any()
+                       else np.inf, ro))
+    if not scored:
+        return first
+    best_front = max(f for f, _, _ in scored)
+    ok = [t for t in scored if t[0] >= best_front - 0.1]
+    ro = min(ok, key=lambda t: t[1])[2]
+    return ro.R, ro.b
+
+
+def _mostly_planar(l: np.ndarray, threshold_px: float = 2.0, fraction: float = 0.8) -> bool:
+    """True when a homography (OpenCV RANSAC) fits at least ``fraction`` of the tie points."""
+    import cv2
+
+    if len(l) < 8:
+        return True
+    H, m = cv2.findHomography(l[:, :2], l[:, 2:], cv2.RANSAC, threshold_px, maxIters=200,
+                              confidence=0.99)
+    return H is None or float(np.mean(m)) >= fraction
+
+
+def _irls(l, c, sig, R0, b0, rounds: int = 3):
+    """A few reweighted Gauss-Helmert adjustments on all points (Tukey biweight weights, the
+    first from the residuals at the candidate itself, so that wrong matches never get full
+    weight)."""
+    R, b = R0, b0
+    ro = None
+    for _ in range(rounds):
+        param = parametrisation_for("asymmetric", "auto", b, 1.0)
+        x = params_from_relative(param, R, b)
+        r = CoplanarityModel(param, c).point_residuals(x, l)
+        s = 1.4826 * float(np.median(r)) + 1e-12
+        u = r / (4.685 * s)
+        w = np.where(u < 1.0, (1.0 - u * u) ** 2, 0.0)
+        w_sig = sig / np.sqrt(np.maximum(w, 1e-8))[:, None]
+        ro = adjust(l, c, param, x, w_sig, max_iter=3)
+        R, b = ro.R, ro.b if np.mean(ro.in_front) >= 0.5 else -ro.b
+    return ro
+
+
+def clean_tiepoints(
+    xe1: np.ndarray,
+    xe2: np.ndarray,
+    c: float,
+    *,
+    sigmas: np.ndarray | float | None = None,
+    method: str = "lms+fs",
+    per_zone: int = 2,
+    cutoff: float = 2.5,
+    ransac_threshold_px: float | None = None,
+    fs_level: float = 0.999,
+    h_fraction: float = 0.4,
+    model: str = "asymmetric",
+    seed: int = 0,
+) -> Cleaning:
+    """Clean tie points by the thesis's procedure (module docstring) and orient the pair.
+
+    xe1, xe2: image coordinates (xi, eta) [px, y up, from the principal point]; c [px].
+    ``cutoff``: multiple of S0 beyond which LMS flags a point; ``ransac_threshold_px``: RANSAC
+    residual threshold (default ``cutoff`` x S0); ``fs_level``: envelope of the Forward Search
+    signal; ``h_fraction``: the LMS/LTS coverage h = floor(h_fraction n). The thesis's (and
+    Rousseeuw's) default h = floor((n + p + 1)/2) breaks down at 50 % wrong matches; tmmkit's
+    default 0.4 tolerates up to 60 % of wrong matches that do not agree with each other (they
+    are random, as wrong matches are), at no cost in the final estimate, which is refitted.
+    """
+    if method not in METHODS:
+        raise InputError(f"cleaning method must be one of {', '.join(METHODS)}, got {method!r}")
+    xe1 = np.asarray(xe1, dtype=float)
+    xe2 = np.asarray(xe2, dtype=float)
+    n = len(xe1)
+    if method == "none":
+        ro = relative_orientation(xe1, xe2, c, sigmas=sigmas, model=model)
+        inl = np.ones(n, dtype=bool)
+        return _finish("none", inl, ~inl, ro, 0.0, np.arange(0), np.arange(0), 0, 0, None, xe1)
+    if n < P + 2:
+        raise InputError(f"the cleaning procedure needs at least {P + 2} tie points, got {n}")
+    l, sig = check_tiepoints(xe1, xe2, sigmas)
+    rng = np.random.default_rng(seed)
+    v1, v2 = image_vectors(xe1, c), image_vectors(xe2, c)
+
+    # 1. zones and zone points
+    zones = overlap_zones(xe1)
+    zp = pick_zone_points(zones, per_zone, rng)
+    if len(zp) < P:
+        raise InputError("too few tie points in the overlap zones")
+    # 2. spread 5-point combinations, solved together
+    combos = spread_combinations(zones[zp])
+    if len(combos) == 0:
+        combos = _all_combinations(len(zp))
+    R0, b0 = _robust_start(l, c, sig, seed)
+    param = parametrisation_for("asymmetric", "auto", b0, 1.0)
+    x0 = params_from_relative(param, R0, b0)
+    sel = zp[combos]
+    kind = method.split("+")[0]
+    # Stage 1: one Newton step on every subset from the robust start (quadratic convergence: a
+    # clean subset is then within ~(start error)^2 of its solution), ranked on the zone points.
+    xs, _ = solve_subsets(param, v1[sel], v2[sel], x0, max_iter=1)
+    finite = np.all(np.isfinite(xs), axis=1)
+    r_zone = subset_residuals(param, xs[finite], v1[zp], v2[zp]) ** 2
+    hz = max(P + 1, int(np.floor(h_fraction * len(zp))))
+    crit = _criterion(np.nan_to_num(r_zone, nan=np.inf), hz, kind)
+    top = np.flatnonzero(finite)[np.argsort(crit)[:TOP_K]]
+    # Stage 2: the best subsets solved to convergence, ranked on all tie points.
+    xt, ok = solve_subsets(param, v1[sel[top]], v2[sel[top]], xs[top])
+    if not np.any(ok):
+        raise NumericalError("no 5-point subset could be solved: the tie points are degenerate")
+    top, xt = top[ok], xt[ok]
+    r_all = subset_residuals(param, xt, v1, v2) ** 2
+    h = max(P + 1, int(np.floor(h_fraction * n)))
+    ibest = int(np.argmin(_criterion(r_all, h, kind)))
+    best, x_ref = top[ibest], xt[ibest]
+    n_solved = int(np.sum(finite))
+    res_ref = np.sqrt(subset_residuals(param, x_ref[None], v1, v2)[0] ** 2)
+    s0 = lms_scale(res_ref, P)
+    if not s0 > 0:
+        s0 = float(np.median(res_ref)) or 1e-6
+    lms_in = res_ref <= cutoff * s0
+    R_ref, b_ref = param.relative(x_ref)
+    stage = method.split("+")[1] if "+" in method else None
+    monitor = None
+    if stage is None:
+        inl = lms_in
+    elif stage == "ransac":
+        thr = ransac_threshold_px if ransac_threshold_px is not None else cutoff * s0
+        inl = _ransac(l, c, sig, lms_in, (R_ref, b_ref), thr, model)
+    else:
+        inl, monitor = _forward_search(l, c, sig, res_ref, (R_ref, b_ref), fs_level,
+                                       m0=int(0.8 * lms_in.sum()))
+    if inl.sum() < P + 1:
+        raise NumericalError("the cleaning kept fewer than 6 tie points: the pair is unusable")
+    # Final adjustment on the inliers; the robust stage's solution competes with the usual starts
+    # (on a planar facade it may be the twin of the true solution).
+    ro = relative_orientation(xe1[inl], xe2[inl], c, sigmas=sig[inl], model=model,
+                              extra_starts=[(R_ref, b_ref)])
+    return _finish(method, inl, ~lms_in, ro, s0, sel[best], zp, len(combos), n_solved,
+                   monitor, xe1, l, c)
+
+
+def _all_residuals(ro: RelativeOrientation, l: np.ndarray, c: float) -> np.ndarray:
+    return CoplanarityModel(ro.param, c).point_residuals(ro.params, l)
+
+
+def _ransac(l, c, sig, start_mask, start, thr, model, max_rounds: int = 20) -> np.ndarray:
+    """Thesis RANSAC from the LMS reference subset: fit, classify by |r| <= thr, refit until stable."""
+    inl = start_mask.copy()
+    R, b = start
+    for _ in range(max_rounds):
+        ro = relative_orientation(l[inl, :2], l[inl, 2:], c, sigmas=sig[inl], model=model,
+                                  start=(R, b))
+        new = _all_residuals(ro, l, c) <= thr
+        R, b = ro.R, ro.b
+        if np.array_equal(new, inl) or new.sum() < P + 1:
+            break
+        inl = new
+    return inl
+
+
+def fs_envelope(m: np.ndarray, n: int | np.ndarray, level: float) -> np.ndarray:
+    """Envelope of the minimum deletion residual at subset size m of n (Riani, Atkinson & Cerioli
+    2009, order-statistic argument): the (m+1)-th order statistic of n |N(0,1)| at ``level``,
+    inflated by the consistency factor of the variance estimated from the m smallest residuals,
+    Var(Z | |Z| < a) = 1 - 2 a phi(a) / (2 Phi(a) - 1), a = Phi^-1((1 + m/n)/2)."""
+    m = np.asarray(m, dtype=float)
+    q = stats.beta.ppf(level, m + 1, n - m)
+    x = stats.norm.ppf((1.0 + q) / 2.0)
+    a = stats.norm.ppf((1.0 + m / n) / 2.0)
+    var = 1.0 - 2.0 * a * stats.norm.pdf(a) / (2.0 * stats.norm.cdf(a) - 1.0)
+    return x / np.sqrt(var)
+
+
+def _forward_search(l, c, sig, res_ref, start, level, m0: int):
+    """Forward Search on the coplanarity model linearised at the current estimate.
+
+    Linearised, condition i reads a_i dx + w_i = -b_i v_i; with y_i = -w_i / sqrt(M_i),
+    X_i = a_i / sqrt(M_i) (M_i = b_i Qll_i b_i') it is a linear regression with unit variance.
+    The subset of size m is fitted by least squares; the deletion residual of a unit outside is
+    r_i = e_i / (s_m sqrt(1 + h_i)) (eq 15); the next subset holds the m + 1 units with the
+    smallest residuals. The model is re-linearised at the subset's solution every RELINEARISE
+    steps. Signal: the minimum deletion residual above the ``level`` envelope at one step and
+    above the 99 % envelope at the next; the number of clean units is then found by
+    superimposing the envelopes of smaller samples (Riani, Atkinson & Cerioli 2009): the largest
+    n* whose 99 % envelope contains the whole trajectory up to n* - 1.
+    """
+    n = len(l)
+    m0 = int(min(max(m0, P + 2), n - 1))
+    first = np.argsort(res_ref)[:m0]
+    param = parametrisation_for("asymmetric", "auto", start[1], 1.0)
+    model = CoplanarityModel(param, c)
+    x = params_from_relative(param, *start)
+    inside = np.zeros(n, dtype=bool)
+    inside[first] = True
+    sizes, rmin, subsets = [], [], []
+    for m in range(m0, n):
+        if (m - m0) % RELINEARISE == 0:
+            g = model.conditions(x, l)
+            A, B = model.jacobians(x, l)
+            sM = np.sqrt(np.einsum("iq,iq->i", B * B, sig**2))
+            X, y, x_lin = A / sM[:, None], -g / sM, x.copy()
+        Xs = X[inside]
+        try:
+            Ninv = np.linalg.inv(Xs.T @ Xs)
+        except np.linalg.LinAlgError:
+            raise NumericalError("Forward Search: singular subset") from None
+        beta = Ninv @ (Xs.T @ y[inside])
+        e = y - X @ beta
+        s2 = float(np.sum(e[inside] ** 2) / max(m - P, 1))
+        hlev = np.sum((X @ Ninv) * X, axis=1)
+        out = ~inside
+        dres = np.abs(e) / np.sqrt(s2 * (1.0 + hlev))
+        sizes.append(m)
+        rmin.append(float(dres[out].min()))
+        subsets.append(inside.copy())
+        x = x_lin + beta
+        score = np.where(inside, np.abs(e) / np.sqrt(s2 * np.clip(1.0 - hlev, 1e-9, None)), dres)
+        inside = np.zeros(n, dtype=bool)
+        inside[np.argpartition(score, m)[: m + 1]] = True
+    sizes_a, rmin_a = np.array(sizes), np.array(rmin)
+    env99 = fs_envelope(sizes_a, n, 0.99)
+    envL = fs_envelope(sizes_a, n, level)
+    above = rmin_a > envL
+    follow = np.r_[rmin_a[1:] > env99[1:], True]
+    hits = np.flatnonzero(above & follow)
+    clean = n
+    m_signal = None
+    if len(hits):
+        m_signal = int(sizes_a[hits[0]])
+        clean = m_signal
+        # Only the steps from the signal on can leave a smaller sample's envelope: at a given m
+        # the envelope of n* < n lies above that of n.
+        nst = np.arange(m_signal + 1, n + 1)
+        late = sizes_a >= m_signal
+        mm, nn = np.meshgrid(sizes_a[late], nst)
+        valid = mm < nn
+        env = np.full(mm.shape, np.inf)
+        env[valid] = fs_envelope(mm[valid], nn[valid], 0.99)
+        exits = np.any(rmin_a[late][None, :] > env, axis=1)
+        k = int(np.argmax(exits)) if exits.any() else len(nst)
+        clean = int(nst[k - 1]) if k > 0 else m_signal
+    inl = np.ones(n, dtype=bool) if clean >= n else subsets[clean - m0]
+    monitor = {"m": sizes_a.tolist(), "min_deletion_residual": rmin_a.tolist(),
+               "envelope_99": env99.tolist(), f"envelope_{level:g}": envL.tolist(),
+               "signal_m": m_signal, "n_clean": int(inl.sum())}
+    return inl, monitor
+
+
+def outlier_clusters(xe1: np.ndarray, outliers: np.ndarray, residuals: np.ndarray,
+                     radius: float = 0.08, level_weight: float = 0.05,
+                     min_size: int = 3) -> list[dict]:
+    """Groups of outliers close together in frame 1 and with a similar residual level (a tree
+    crown in the wind, a moving car: Fig 29).
+
+    Single linkage within ``radius`` in the space (xi / D, eta / D, level_weight log2 |r|), D
+    the diagonal of the overlap: a factor 2 in residual counts as 5 % of the diagonal.
+    """
+    idx = np.flatnonzero(outliers)
+    if len(idx) < min_size:
+        return []
+    from scipy.cluster.hierarchy import fcluster, linkage
+
+    D = float(np.hypot(*np.ptp(xe1, axis=0))) or 1.0
+    feat = np.column_stack([xe1[idx] / D,
+                            level_weight * np.log2(np.maximum(residuals[idx], 1e-6))])
+    lab = fcluster(linkage(feat, method="single"), t=radius, criterion="distance")
+    out = []
+    for k in np.unique(lab):
+        mem = idx[lab == k]
+        if len(mem) >= min_size:
+            out.append({"indices": mem.tolist(), "size": len(mem),
+                        "rms_px": float(np.sqrt(np.mean(residuals[mem] ** 2))),
+                        "centre_xi_eta_px": xe1[mem].mean(axis=0).round(1).tolist()})
+    return sorted(out, key=lambda d: -d["size"])
+
+
+def _finish(method, inl, lms_out, ro, s0, ref, zp, n_sub, n_solved, monitor, xe1, l=None, c=None):
+    if l is None:
+        res = np.linalg.norm(ro.residuals, axis=1)
+    else:
+        res = _all_residuals(ro, l, c)
+    rms_in = float(np.sqrt(np.mean(res[inl] ** 2))) if inl.any() else float("nan")
+    rms_out = float(np.sqrt(np.mean(res[~inl] ** 2))) if (~inl).any() else float("nan")
+    clusters = outlier_clusters(xe1, ~inl, res)
+    return Cleaning(method, inl, lms_out, ro, res, rms_in, rms_out, float(s0),
+                    np.asarray(ref), np.asarray(zp), n_sub, n_solved, clusters, monitor)

@@ -1,0 +1,44 @@
+"""Real data: consecutive KITTI odometry frames (/work/shared/data/kitti-odometry-seq1, KITTI,
+Geiger et al., CC BY-NC-SA 3.0), SIFT tie points, cleaning + relative orientation against the
+ground-truth poses and OpenCV's essential-matrix route on the same points."""
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from tmmkit.frames.rotations import rotation_angle
+from tmmkit.photo.approx import opencv_to_photo
+from tmmkit.photo.cleaning import clean_tiepoints
+from tmmkit.photo.matching import match_images
+
+KITTI = Path("/work/shared/data/kitti-odometry-seq1")
+pytestmark = pytest.mark.skipif(not KITTI.exists(), reason="KITTI sample not available")
+S = np.diag([1.0, -1.0, -1.0])
+
+
+def test_kitti_pairs_rotation_against_poses():
+    P = np.loadtxt(KITTI / "calib.txt")[0].reshape(3, 4)
+    f, cx, cy = P[0, 0], P[0, 2], P[1, 2]
+    poses = np.loadtxt(KITTI / "poses.txt").reshape(-1, 3, 4)
+    ours, theirs = [], []
+    for i in range(0, 40, 8):
+        a = cv2.imread(str(KITTI / "image_l" / f"{i:06d}.png"), cv2.IMREAD_GRAYSCALE)
+        b = cv2.imread(str(KITTI / "image_l" / f"{i + 1:06d}.png"), cv2.IMREAD_GRAYSCALE)
+        uv1, uv2 = match_images(a, b, detector="sift", max_features=1500)
+        assert len(uv1) > 200
+        xe1 = np.column_stack([uv1[:, 0] - cx, cy - uv1[:, 1]])
+        xe2 = np.column_stack([uv2[:, 0] - cx, cy - uv2[:, 1]])
+        R_true = S @ (poses[i + 1][:, :3].T @ poses[i][:, :3]).T @ S
+        r = clean_tiepoints(xe1, xe2, f, sigmas=0.5, method="lms+ransac")
+        assert r.orientation.base_parametrisation.startswith("asymmetric, bz fixed")
+        ours.append(np.degrees(rotation_angle(r.orientation.R.T @ R_true)))
+        n1 = np.column_stack([xe1[:, 0], -xe1[:, 1]]) / f
+        n2 = np.column_stack([xe2[:, 0], -xe2[:, 1]]) / f
+        cv2.setRNGSeed(i)
+        E, mask = cv2.findEssentialMat(n1, n2, np.eye(3), method=cv2.RANSAC, threshold=1.0 / f)
+        _, R, t, _ = cv2.recoverPose(E[:3], n1, n2, np.eye(3), mask=mask)
+        theirs.append(np.degrees(rotation_angle(opencv_to_photo(R, t)[0].T @ R_true)))
+    assert np.median(ours) < 0.06, ours
+    assert np.median(ours) < np.median(theirs), (ours, theirs)
