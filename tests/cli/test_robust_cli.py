@@ -133,3 +133,55 @@ def test_help_has_examples(capsys):
         code, out, _ = run(capsys, *cmd)
         assert code == 0
         assert "Example" in out, cmd
+
+
+def test_h_outside_its_bounds_and_scale_kind_mismatch(capsys):
+    src = data.path("robust", "stackloss.csv")
+    code, _, err = run(capsys, "robust", "fit", src, "--method", "lts", "--h", "5")
+    assert code == 2 and "h = 5 is outside the bounds" in err and len(err.strip().splitlines()) == 1
+    code, _, err = run(capsys, "robust", "fit", src, "--method", "ransac", "--scale", "mad")
+    assert code == 2 and "takes scale as a number" in err
+
+
+def test_lts_json_has_h_and_objective(capsys, tmp_path):
+    out = tmp_path / "lts.json"
+    code, _, err = run(
+        capsys,
+        "robust",
+        "fit",
+        data.path("robust", "stackloss.csv"),
+        "--method",
+        "lts",
+        "--json",
+        out,
+    )
+    assert code == 0, err
+    d = json.loads(out.read_text())
+    assert d["h"] == 13
+    r = np.array(d["residuals"])
+    # objective = sum of the h smallest squared residuals of the raw fit (<= that of the final fit)
+    assert d["objective"] <= np.sort(r**2)[:13].sum() + 1e-9
+
+
+def test_forward_search_plot_and_compare(capsys, tmp_path, shared_data):
+    wool = np.loadtxt(shared_data / "fsda" / "wool.txt")
+    f = tmp_path / "wool.csv"
+    np.savetxt(f, wool, delimiter=",", header="x1,x2,x3,y", comments="")
+    png, js = tmp_path / "fs.png", tmp_path / "fs.json"
+    code, out, err = run(capsys, "robust", "forward-search", f, "--plot", png, "--json", js)
+    assert code == 0, err
+    assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"
+    assert [i + 1 for i in json.loads(js.read_text())["outliers"]] == [
+        10,
+        11,
+        13,
+        19,
+        20,
+        21,
+        22,
+        23,
+        25,
+    ]
+    code, out, err = run(capsys, "robust", "compare", f, "--methods", "ls,huber,lts,forward-search")
+    assert code == 0, err
+    assert "forward-search" in out and "huber" in out

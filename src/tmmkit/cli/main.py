@@ -7,6 +7,7 @@ traceback.
 
 from __future__ import annotations
 
+import os
 import sys
 import warnings
 from importlib.metadata import version
@@ -72,6 +73,18 @@ def main(argv: list[str] | None = None) -> int:
     except (PermissionError, IsADirectoryError, NotADirectoryError) as e:
         click.echo(f"error: cannot use {e.filename}: {e.strerror}", err=True)
         return 2
+    except KeyboardInterrupt:
+        click.echo("interrupted", err=True)
+        return 130
+    except Exception as e:  # a bug: one line for the user, the traceback on request
+        if os.environ.get("TMMKIT_DEBUG"):
+            raise
+        click.echo(
+            f"error: internal error ({type(e).__name__}: {e}); please report it "
+            "(set TMMKIT_DEBUG=1 for the traceback)",
+            err=True,
+        )
+        return 1
     return int(rv) if isinstance(rv, int) else 0
 
 
