@@ -47,6 +47,11 @@ def build_config(config_file, **flags) -> FusionConfig:
     values = {k: flags.get(k) for k in FLAG_KEYS}
     for key in ("lever_gnss", "lever_odometer", "lever_reference"):
         values[key] = _pair(flags.get(key), "--" + key.replace("_", "-"))
+    if flags.get("origin"):
+        try:
+            values["origin"] = tuple(float(v) for v in flags["origin"].split(","))
+        except ValueError:
+            raise InputError(f"--origin expects lat,lon,h, got {flags['origin']!r}") from None
     if flags.get("outage"):
         values["outages"] = [_pair(w, "--outage") for w in flags["outage"]]
     if config_file:
@@ -69,6 +74,8 @@ def run_options(f):
         click.option(
             "--crs", help="'local' (default) or an EPSG code (also for e, n CSV columns)."
         ),
+        click.option("--origin", metavar="LAT,LON,H", help="Origin of a 'local' e, n CSV [deg, deg, m]."),
+        click.option("--odometer-gain", type=float, help="Odometer gain [pulses/m] for a pulses column."),
         click.option(
             "--gnss-method",
             type=click.Choice(["ls", "huber", "hampel", "bisquare", "snooping"]),

@@ -73,17 +73,27 @@ def estimate_calibration(
     return cal
 
 
-def dead_reckoning(t: np.ndarray, v: np.ndarray, w: np.ndarray | None, p: np.ndarray) -> np.ndarray:
+def dead_reckoning(
+    t: np.ndarray,
+    v: np.ndarray,
+    w: np.ndarray | None,
+    p: np.ndarray,
+    lever_arm: tuple[float, float] = (0.0, 0.0),
+) -> np.ndarray:
     """Dead-reckoned 2D path [m] at times ``t`` from speed v [m/s] and yaw rate w [rad/s] with
-    parameters p = (e0, n0, theta0, scale, yaw-rate bias): rectangle-rule integration of
-    theta = theta0 + int (w - b), position = (e0, n0) + int k v (cos theta, sin theta)."""
+    parameters p = (e0, n0, theta0, scale, yaw-rate bias): trapezoidal integration of
+    theta = theta0 + int (w - b) and position = (e0, n0) + int k v (cos theta, sin theta), of
+    the point at body ``lever_arm`` (forward, left) [m] from the integrated one."""
     e0, n0, th0, k, b = p
-    dt = np.diff(t, prepend=t[0])
-    ww = np.zeros_like(v) if w is None else w
-    th = th0 + np.cumsum((ww - b) * dt)
-    return np.column_stack(
-        [e0 + np.cumsum(k * v * np.cos(th) * dt), n0 + np.cumsum(k * v * np.sin(th) * dt)]
-    )
+    dt = np.diff(t)
+    ww = (np.zeros_like(v) if w is None else w) - b
+    th = th0 + np.concatenate([[0.0], np.cumsum(0.5 * (ww[1:] + ww[:-1]) * dt)])
+    ve, vn = k * v * np.cos(th), k * v * np.sin(th)
+    e = e0 + np.concatenate([[0.0], np.cumsum(0.5 * (ve[1:] + ve[:-1]) * dt)])
+    n = n0 + np.concatenate([[0.0], np.cumsum(0.5 * (vn[1:] + vn[:-1]) * dt)])
+    lf, ll = lever_arm
+    c, sn = np.cos(th), np.sin(th)
+    return np.column_stack([e + lf * c - ll * sn, n + lf * sn + ll * c])
 
 
 def calibrate_by_dead_reckoning(
@@ -94,13 +104,15 @@ def calibrate_by_dead_reckoning(
     w: np.ndarray | None,
     *,
     theta0: float,
+    lever_arm: tuple[float, float] = (0.0, 0.0),
     scale_prior_sigma: float = 0.01,
     robust_scale: float = 10.0,
 ) -> OdometerCorrection:
     """Odometer scale and yaw-rate bias from the whole drive at once: the dead-reckoned path
     (:func:`dead_reckoning`) is fitted to the GNSS fixes by robust nonlinear least squares
     (scipy's ``least_squares`` with the soft-L1 loss, ``robust_scale`` [m] = where it turns from
-    quadratic to linear), unknowns (e0, n0, theta0, k, b), with a prior k ~ N(1,
+    quadratic to linear), unknowns (e0, n0, theta0, k, b), the fixes taken at the antenna's
+    ``lever_arm`` (forward, left) [m], with a prior k ~ N(1,
     ``scale_prior_sigma``^2) that keeps the scale sensible when GNSS biases are larger than what
     a scale error does. Returns k and b with the standard deviations of the fit."""
     from scipy.optimize import least_squares
@@ -117,7 +129,7 @@ def calibrate_by_dead_reckoning(
     sp = robust_scale / scale_prior_sigma
 
     def residuals(p):
-        r = (dead_reckoning(odo_t, v, w, p) - G)[ok].ravel()
+        r = (dead_reckoning(odo_t, v, w, p, lever_arm) - G)[ok].ravel()
         return np.append(r, sp * (p[3] - 1.0))
 
     i0 = int(np.flatnonzero(ok)[0])

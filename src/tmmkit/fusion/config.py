@@ -33,7 +33,15 @@ class FusionConfig(BaseModel):
     gnss_format: str | None = None
     odometer_format: str | None = None
     reference_format: str | None = None
-    crs: str = Field("local", description="'local' (ENU at the first fix) or an EPSG code.")
+    crs: str | None = Field(
+        None,
+        description="Output frame and CRS of e, n inputs: 'local' (ENU) or an EPSG code; default "
+        "'local' at the first fix for lat/lon and pseudorange inputs (required for e, n).",
+    )
+    origin: tuple[float, float, float] | None = Field(
+        None, description="lat [deg], lon [deg], h [m] of a 'local' e, n input's frame."
+    )
+    odometer_gain: float | None = Field(None, gt=0, description="[pulses/m] for a pulses column.")
     out: Path | None = None
 
     model: Literal["cv", "ctrv", "act", "ctra"] = "ctra"

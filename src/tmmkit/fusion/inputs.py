@@ -36,7 +36,7 @@ class FusionInputs:
 
 def _frame_for(cfg: FusionConfig, lat: float, lon: float, h: float) -> LocalFrame:
     """The run's frame: ENU at (lat, lon, h) for crs 'local', else the projected CRS."""
-    return LocalFrame.from_crs_name(cfg.crs, origin=(lat, lon, h))
+    return LocalFrame.from_crs_name(cfg.crs or "local", origin=(lat, lon, h))
 
 
 def spp_trajectory(res: SPPResult, frame: LocalFrame, name: str) -> Trajectory:
@@ -100,10 +100,10 @@ def load_inputs(cfg: FusionConfig) -> FusionInputs:
             odometer = from_smartloc(data.odometry, str(cfg.gnss))
     else:
         # --crs describes e, n columns of a CSV; lat/lon inputs get an ENU frame at the first fix
-        gnss = read_track(cfg.gnss, format=fmt, crs=cfg.crs, name="gnss")
+        gnss = read_track(cfg.gnss, format=fmt, crs=cfg.crs, origin=cfg.origin, name="gnss")
         frame = gnss.frame
     if cfg.odometer is not None:
-        odometer = read_odometer(cfg.odometer, format=cfg.odometer_format)
+        odometer = read_odometer(cfg.odometer, format=cfg.odometer_format, gain=cfg.odometer_gain)
     if odometer is not None:
         check_overlap(
             gnss.t, odometer.t, f"GNSS ({cfg.gnss})", f"odometer ({cfg.odometer or cfg.gnss})"

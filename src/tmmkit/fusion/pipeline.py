@@ -310,6 +310,7 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun
             cfg.odometer_scale * odo.speed,
             odo.yaw_rate,
             theta0=theta0,
+            lever_arm=cfg.lever_gnss,
         )
         # The yaw-rate bias is well determined by the drive's shape; the scale is not when the
         # fixes carry biases of tens of metres over minutes (urban canyon): applied on request.

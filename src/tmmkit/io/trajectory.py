@@ -296,14 +296,23 @@ class Trajectory:
         return replace(self, e=self.e + c * la[0] - s * la[1], n=self.n + s * la[0] + c * la[1],
                        attrs=dict(self.attrs), meta=dict(self.meta))
 
-    def heading_from_track(self) -> np.ndarray:
+    def heading_from_track(self, min_speed: float = 0.05) -> np.ndarray:
         """Heading [rad, from east counter-clockwise] of the track direction (central differences;
-        for references without a heading)."""
+        for references without a heading); held at stops (speed < ``min_speed`` [m/s])."""
         if self.t.size < 2:
             raise InputError(f"trajectory {self.name}: need >= 2 epochs for a heading")
         de = np.gradient(self.e, self.t)
         dn = np.gradient(self.n, self.t)
-        return np.arctan2(dn, de)
+        th = np.arctan2(dn, de)
+        # Standing still (below 5 cm/s) the direction is noise: hold the last moving heading
+        # (the first moving one before the vehicle has moved).
+        moving = np.hypot(de, dn) > min_speed
+        if moving.any() and not moving.all():
+            idx = np.where(moving, np.arange(th.size), -1)
+            idx = np.maximum.accumulate(idx)
+            idx[idx < 0] = int(np.flatnonzero(moving)[0])
+            th = th[idx]
+        return th
 
     def speed_from_track(self) -> np.ndarray:
         """Speed [m/s] from the positions (central differences)."""
