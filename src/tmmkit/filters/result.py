@@ -1,0 +1,76 @@
+"""The result of a filter run (and, after smoothing, of the smoother)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+UPDATED, SKIPPED_NAN, GATED, DOWNWEIGHTED = 0, 1, 2, 3
+STATUS_NAMES = {
+    UPDATED: "updated",
+    SKIPPED_NAN: "skipped (NaN measurement)",
+    GATED: "rejected by the chi-square gate",
+    DOWNWEIGHTED: "Huber down-weighted",
+}
+
+
+@dataclass
+class FilterResult:
+    """Filtered (and optionally smoothed) states over the K measurement events.
+
+    - ``t`` (K,) [s]; ``x`` (K, n), ``P`` (K, n, n): filtered; ``x_pred``, ``P_pred``: predicted
+      to each event; ``cross`` (K, n, n): cov(x_{k-1|k-1}, x_{k|k-1}), used by the smoothers;
+    - ``innovation`` (K, mmax) NaN-padded (wrapped for angles), ``S`` (K, mmax, mmax) innovation
+      covariance, ``nis`` (K,) normalised innovation squared (NaN where no update);
+    - ``status`` (K,) per event: 0 updated, 1 skipped NaN, 2 gated, 3 Huber down-weighted;
+    - ``repairs``: list of (event index, what was done) for every numerical repair;
+    - ``x_smooth``, ``P_smooth``: smoothed states (None before smoothing);
+    - ``mode_probabilities`` (K, M) for IMM (and ``mode_probabilities_smooth``);
+    - ``extras``: method-specific output (e.g. ESS of a particle filter).
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    P: np.ndarray
+    x_pred: np.ndarray
+    P_pred: np.ndarray
+    cross: np.ndarray | None
+    innovation: np.ndarray
+    S: np.ndarray
+    nis: np.ndarray
+    status: np.ndarray
+    kind: np.ndarray
+    state_names: tuple[str, ...]
+    angle_mask: np.ndarray
+    repairs: list[tuple[int, str]] = field(default_factory=list)
+    x_smooth: np.ndarray | None = None
+    P_smooth: np.ndarray | None = None
+    mode_probabilities: np.ndarray | None = None
+    mode_probabilities_smooth: np.ndarray | None = None
+    extras: dict = field(default_factory=dict)
+
+    @property
+    def skipped(self) -> np.ndarray:
+        """Indices of the events skipped because their measurement had a NaN."""
+        return np.flatnonzero(self.status == SKIPPED_NAN)
+
+    @property
+    def rejected(self) -> np.ndarray:
+        """Indices of the events rejected by the chi-square gate."""
+        return np.flatnonzero(self.status == GATED)
+
+
+def allocate(K: int, n: int, mmax: int, cross: bool = True) -> dict:
+    """Preallocated arrays of a run (so the per-epoch path creates no objects)."""
+    return dict(
+        x=np.empty((K, n)),
+        P=np.empty((K, n, n)),
+        x_pred=np.empty((K, n)),
+        P_pred=np.empty((K, n, n)),
+        cross=np.empty((K, n, n)) if cross else None,
+        innovation=np.full((K, mmax), np.nan),
+        S=np.full((K, mmax, mmax), np.nan),
+        nis=np.full(K, np.nan),
+        status=np.zeros(K, dtype=np.int8),
+    )

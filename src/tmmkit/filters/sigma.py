@@ -1,0 +1,92 @@
+"""Scaled unscented sigma points and weights (thesis eq 35-37; Julier 2002, Wan & van der Merwe
+2000).
+
+lambda = alpha^2 (L + kappa) - L (the thesis's eq 37, lambda = L (alpha^2 - 1), is kappa = 0);
+eta = sqrt(L + lambda); W0m = lambda / (L + lambda), W0c = W0m + 1 - alpha^2 + beta,
+Wi = 1 / (2 (L + lambda)); points x, x + eta S_i, x - eta S_i (S S' = P, columns S_i).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from tmmkit.errors import InputError
+from tmmkit.motion.angles import wrap
+
+
+@dataclass(frozen=True)
+class SigmaWeights:
+    """Weights of 2L+1 scaled sigma points."""
+
+    L: int
+    alpha: float
+    beta: float
+    kappa: float
+    eta: float
+    Wm: np.ndarray
+    Wc: np.ndarray
+
+
+def sigma_weights(
+    L: int, alpha: float = 1.0, beta: float = 2.0, kappa: float = 0.0
+) -> SigmaWeights:
+    """Weights for dimension L (eq 36-37)."""
+    if not 0.0 < alpha:
+        raise InputError(f"alpha: must be > 0, got {alpha}")
+    lam = alpha * alpha * (L + kappa) - L
+    if L + lam <= 0.0:
+        raise InputError(
+            f"sigma points: L + lambda = {L + lam} must be > 0 (alpha={alpha}, "
+            f"kappa={kappa}, L={L})"
+        )
+    Wm = np.full(2 * L + 1, 0.5 / (L + lam))
+    Wc = Wm.copy()
+    Wm[0] = lam / (L + lam)
+    Wc[0] = Wm[0] + 1.0 - alpha * alpha + beta
+    return SigmaWeights(L, alpha, beta, kappa, float(np.sqrt(L + lam)), Wm, Wc)
+
+
+def sigma_points(
+    x: np.ndarray, S: np.ndarray, eta: float, out: np.ndarray | None = None
+) -> np.ndarray:
+    """(2L+1, L) points x, x + eta S[:, i], x - eta S[:, i]."""
+    L = x.shape[0]
+    if out is None:
+        out = np.empty((2 * L + 1, L))
+    out[:] = x
+    St = eta * S.T
+    out[1 : L + 1] += St
+    out[L + 1 :] -= St
+    return out
+
+
+def unscented_mean(Y: np.ndarray, Wm: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Weighted mean of sigma points; angle columns by the weighted circular mean.
+
+    Computed about the first point, Y_0 + Wm (Y - Y_0): with small alpha the weights are of
+    order 1e6 with alternating signs and do not sum to 1 exactly in floating point, so the plain
+    sum Wm Y carries an error of (sum Wm - 1) |Y| (a few 1e-5 m at projected coordinates). For
+    angles, Y_0 + atan2(sum Wm sin(Y - Y_0), sum Wm cos(Y - Y_0)): the circular mean, returned
+    next to Y_0 (not wrapped) so that the deviations Y - mean stay continuous.
+    """
+    D0 = Y - Y[0]
+    m = Y[0] + Wm @ D0
+    if angle.size == 1:
+        a = int(angle[0])
+        A = D0[:, a]
+        m[a] = Y[0, a] + math.atan2(Wm @ np.sin(A), Wm @ np.cos(A))
+    elif angle.size:
+        A = D0[:, angle]
+        m[angle] = Y[0, angle] + np.arctan2(Wm @ np.sin(A), Wm @ np.cos(A))
+    return m
+
+
+def deviations(Y: np.ndarray, m: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Y - m with angle columns wrapped (for values that may jump by 2 pi, e.g. atan2)."""
+    D = Y - m
+    if angle.size:
+        D[:, angle] = wrap(D[:, angle])
+    return D

@@ -1,0 +1,95 @@
+"""Unscented Kalman filter with additive noise (thesis 3.3.2, eq 35-69; Wan & van der Merwe
+2000, Särkkä 2013 ch. 5).
+
+Predict: 2L+1 sigma points of (x, P) (one (2L+1, n) array through the vectorised model f),
+weighted mean (circular mean for headings) and covariance + Q; the cross-covariance
+cov(x_k, x_{k+1|k}) is kept for the unscented RTS smoother. Update: sigma points of the prediction
+are redrawn from (x_pred, P_pred) (``redraw=True``: Särkkä's form, also FilterPy 1.4.5's, which
+carries Q into the measurement points) or the propagated ones are reused (``redraw=False``: the
+original Wan-van der Merwe form). The square root is ``cholesky``, ``eigen`` or ``svd``
+(eq 38); a failed Cholesky is repaired and recorded (:mod:`tmmkit.filters.sqrt`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tmmkit.errors import InputError
+from tmmkit.filters.gaussian import GaussianFilter, NoiseSpec
+from tmmkit.filters.sigma import deviations, sigma_points, sigma_weights, unscented_mean
+from tmmkit.filters.sqrt import METHODS, sqrt_factor
+from tmmkit.motion.base import MotionModel
+
+
+class UKF(GaussianFilter):
+    """Unscented Kalman filter (additive process and measurement noise).
+
+    Parameters: ``alpha``, ``beta``, ``kappa`` of the scaled sigma points (eq 35-37; default
+    1, 2, 0: lambda = 0); ``sqrt`` the square root method; ``redraw`` (see module docstring).
+    """
+
+    def __init__(
+        self,
+        model: MotionModel,
+        Q: NoiseSpec,
+        alpha: float = 1.0,
+        beta: float = 2.0,
+        kappa: float = 0.0,
+        sqrt: str = "cholesky",
+        redraw: bool = True,
+        gate: float | None = None,
+        huber_k: float | None = None,
+    ):
+        super().__init__(model, Q, gate, huber_k)
+        if sqrt not in METHODS:
+            raise InputError(f"sqrt: unknown method {sqrt!r}; expected one of {METHODS}")
+        self.sqrt = sqrt
+        self.redraw = redraw
+        self.w = sigma_weights(self.n, alpha, beta, kappa)
+        self._buf = np.empty((2 * self.n + 1, self.n))
+        self._sig = None
+
+    def sigma(self, x: np.ndarray, P: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Sigma points of (x, P) and the square root used."""
+        S = sqrt_factor(P, self.sqrt, k, self.repairs)
+        return sigma_points(x, S, self.w.eta, self._buf), S
+
+    def predict(self, x, P, dt, k):
+        w = self.w
+        X, S = self.sigma(x, P, k)
+        Y = self.model.f(X, dt)
+        xp = unscented_mean(Y, w.Wm, self.angle)
+        D = Y - xp  # sigma points are never wrapped: their heading deviations are continuous
+        Pp = (D.T * w.Wc) @ D + self.Q(x, dt)  # symmetric to rounding; the update symmetrises
+        n = self.n
+        C = (w.eta * w.Wc[1]) * (S @ (D[1 : n + 1] - D[n + 1 :]))
+        self._sig = (Y, D)
+        return xp, Pp, C
+
+    def _moments(self, xp, Pp, mm, R, k):
+        w = self.w
+        n = self.n
+        idx = mm.linear_index
+        if idx is not None and (self.redraw or self._sig is None):
+            # h = x[idx] is linear: the unscented transform of redrawn points is exact, so the
+            # moments are the closed-form ones (same values to rounding, a tenth of the work)
+            self._sig = None
+            Pxz = Pp[:, idx]
+            return xp[idx], Pxz, Pxz[idx]
+        if self.redraw or self._sig is None:
+            X, S = self.sigma(xp, Pp, k)
+            Z = mm.h(X)
+            ang = mm.angle_index
+            zp = unscented_mean(Z, w.Wm, ang)
+            Dz = deviations(Z, zp, ang) if ang.size else Z - zp
+            # X - xp = eta [0, S, -S]: the cross-covariance needs no deviation array
+            Pxz = (w.eta * w.Wc[1]) * (S @ (Dz[1 : n + 1] - Dz[n + 1 :]))
+        else:
+            X, D = self._sig
+            Z = mm.h(X)
+            ang = mm.angle_index
+            zp = unscented_mean(Z, w.Wm, ang)
+            Dz = deviations(Z, zp, ang) if ang.size else Z - zp
+            Pxz = (D.T * w.Wc) @ Dz
+        self._sig = None
+        return zp, Pxz, (Dz.T * w.Wc) @ Dz

@@ -1,0 +1,99 @@
+"""Constant turn rate and acceleration (CTRA), thesis eq 24-25 (Schubert, Richter & Wanielik
+2008): state (x, y, theta, v, a, omega) in m, m, rad, m/s, m/s^2, rad/s.
+
+Exact transition over T:
+
+    x+ = x + [(v w + a w T) sin(theta + wT) + a cos(theta + wT) - v w sin theta - a cos theta] / w^2
+    y+ = y + [(-v w - a w T) cos(theta + wT) + a sin(theta + wT) + v w cos theta - a sin theta] / w^2
+    theta+ = theta + wT,  v+ = v + a T,  a+ = a,  w+ = w
+
+(eq 25 is garbled in the thesis text), evaluated as x+ + i y+ = x + i y + exp(i theta)
+(v T E_0(wT) + a T^2 E_1(wT)): the printed 1/w^2 form loses 1 cm at w = 1e-7 and 0.8 m at
+w = 1e-8 (v = 10 m/s, a = 1.5 m/s^2, T = 1 s); this one is exact to rounding through w = 0.
+Noise: ``sigma_jerk`` on a, ``sigma_yaw_accel`` on omega.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tmmkit.motion.base import MotionModel, _output
+from tmmkit.motion.special import phase_integrals, sinc_j0, sinc_j01, sinc_j1
+
+
+class CTRA(MotionModel):
+    """Constant turn rate and acceleration model (eq 24-25)."""
+
+    name = "ctra"
+    state_names = ("x", "y", "theta", "v", "a", "omega")
+    angle_indices = (2,)
+    noise_channels = (("sigma_jerk", 4), ("sigma_yaw_accel", 5))
+    common_known = (True,) * 6
+
+    def f(self, x, dt):
+        # x+ + i y+ = x + i y + exp(i phi) (A + i B), phi = theta + wT/2, A = (vT + aT^2/2) j0,
+        # B = (aT^2/2) j1 (j0, j1 at u = wT/2): the exact transition, branch free.
+        x = np.asarray(x, dtype=float)
+        th, v, a, w = x[..., 2], x[..., 3], x[..., 4], x[..., 5]
+        u = w * (0.5 * dt)
+        phi = th + u
+        ha = a * (0.5 * dt * dt)
+        if u.ndim == 1:
+            j0, j1 = sinc_j01(u)
+        else:
+            j0, j1 = sinc_j0(u), sinc_j1(u)
+        A = (v * dt + ha) * j0
+        B = ha * j1
+        c, s = np.cos(phi), np.sin(phi)
+        out = _output(x, dt)
+        out[..., 0] += A * c - B * s
+        out[..., 1] += A * s + B * c
+        out[..., 2] = phi + u
+        out[..., 3] += a * dt
+        return out
+
+    def jacobian(self, x, dt):
+        x = np.asarray(x, dtype=float)
+        th, v, a, w = x[..., 2], x[..., 3], x[..., 4], x[..., 5]
+        _, (e0, e1, e2) = phase_integrals(w * dt, 2)
+        rot = np.exp(1j * th)
+        dt2 = dt * dt
+        d = rot * (v * dt * e0 + a * dt2 * e1)
+        d_v = rot * dt * e0
+        d_a = rot * dt2 * e1
+        d_w = rot * 1j * dt * (v * dt * e1 + a * dt2 * e2)
+        lead = np.broadcast_shapes(x.shape[:-1], np.shape(dt))
+        J = np.zeros((*lead, 6, 6))
+        J[..., [0, 1, 2, 3, 4, 5], [0, 1, 2, 3, 4, 5]] = 1.0
+        J[..., 0, 2] = -d.imag
+        J[..., 1, 2] = d.real
+        J[..., 0, 3] = d_v.real
+        J[..., 1, 3] = d_v.imag
+        J[..., 0, 4] = d_a.real
+        J[..., 1, 4] = d_a.imag
+        J[..., 0, 5] = d_w.real
+        J[..., 1, 5] = d_w.imag
+        J[..., 2, 5] = dt
+        J[..., 3, 4] = dt
+        return J
+
+    def derivative(self, x):
+        x = np.asarray(x, dtype=float)
+        d = np.zeros_like(x)
+        d[..., 0] = x[..., 3] * np.cos(x[..., 2])
+        d[..., 1] = x[..., 3] * np.sin(x[..., 2])
+        d[..., 2] = x[..., 5]
+        d[..., 3] = x[..., 4]
+        return d
+
+    def to_common(self, x):
+        return np.array(x, dtype=float, copy=True)
+
+    def to_common_jacobian(self, x):
+        return np.broadcast_to(np.eye(6), (*np.shape(x)[:-1], 6, 6)).copy()
+
+    def from_common(self, c):
+        return np.array(c, dtype=float, copy=True)
+
+    def from_common_jacobian(self, c):
+        return np.broadcast_to(np.eye(6), (*np.shape(c)[:-1], 6, 6)).copy()
