@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tmmkit.errors import InputError
-from tmmkit.motion import heading, model, position, speed, yaw_rate
+from tmmkit.motion import heading, model, position, speed, velocity, yaw_rate
 
 STATES = {
     "cv": [3.0, 9.0, -2.0, -4.0],
@@ -18,7 +18,7 @@ LEVER = (0.8, -0.45)
 
 
 def builders(m):
-    out = [position(m), position(m, LEVER), speed(m), speed(m, LEVER), heading(m)]
+    out = [position(m), position(m, LEVER), speed(m), speed(m, LEVER), heading(m), velocity(m)]
     if m.name != "cv":
         out.append(yaw_rate(m))
     return out
@@ -59,3 +59,15 @@ def test_errors():
         yaw_rate(model("cv"))
     with pytest.raises(InputError, match="lever_arm"):
         position(model("ctra"), (1.0, 2.0, 3.0))
+
+
+@pytest.mark.parametrize("name", list(STATES))
+def test_velocity_is_the_cartesian_velocity_and_defined_at_rest(name):
+    m = model(name)
+    x = np.array(STATES[name])
+    c = m.to_common(x)
+    np.testing.assert_allclose(velocity(m).h(x), [c[3] * np.cos(c[2]), c[3] * np.sin(c[2])])
+    rest = m.from_common(np.array([1.0, 2.0, 0.3, 0.0, 0.0, 0.0]))
+    J = velocity(m).jacobian(rest)
+    assert np.all(np.isfinite(J))
+    assert np.linalg.matrix_rank(J) == (2 if name in ("cv", "act") else 1)

@@ -94,6 +94,9 @@ class GaussianFilter:
             self._Qfixed = check_covariance(Q, model.dim, "Q")
             self._Q = None
         self.robust = RobustUpdate(gate, huber_k)
+        self.robust_kinds: tuple[str, ...] | None = None
+        """Measurement kinds the gate / Huber update applies to (None: all), e.g. ("position",)
+        so that a GNSS multipath fix is down-weighted but a genuine yaw-rate step is not."""
         self._I = np.eye(self.n)
         self.repairs: list[tuple[int, str]] = []
         self._bound: dict[int, MeasurementModel] = {}
@@ -132,11 +135,17 @@ class GaussianFilter:
         nis = float(nu @ Sinv @ nu)
         status = UPDATED
         rb = self.robust
-        if rb.active:
+        if rb.active and (self.robust_kinds is None or mm.kind in self.robust_kinds):
             if rb.gate is not None and nis > rb.threshold(mm.dim):
                 return xp, Pp, nu, S, nis, GATED
             if rb.huber_k is not None:
-                w = rb.huber_weights(nu, S, R)
+                try:
+                    w = rb.huber_weights(nu, S, R)
+                except np.linalg.LinAlgError:
+                    raise NumericalError(
+                        f"epoch {k}: the filter diverged ({mm.name} innovation covariance "
+                        f"{np.trace(S):.3g} is singular)"
+                    ) from None
                 if np.any(w < 1.0):
                     d = 1.0 / np.sqrt(w)
                     R_eff = R * np.outer(d, d)

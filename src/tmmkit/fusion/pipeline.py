@@ -60,8 +60,20 @@ def densities(cfg: FusionConfig, m: motion.MotionModel) -> dict[str, float]:
     return {name: getattr(cfg, name) for name in m.density_names}
 
 
+ROBUST_KINDS = ("position",)
+"""The robust update (gate, Huber) acts on the GNSS fixes only: the odometer is trusted."""
+
+
 def make_filter(cfg: FusionConfig, m: motion.MotionModel):
-    """The filter named by ``cfg.filter`` for motion model ``m`` (robust update as configured)."""
+    """The filter named by ``cfg.filter`` for motion model ``m`` (robust update, on the GNSS
+    fixes only, as configured)."""
+    f = _make_filter(cfg, m)
+    if hasattr(f, "robust_kinds"):
+        f.robust_kinds = ROBUST_KINDS
+    return f
+
+
+def _make_filter(cfg: FusionConfig, m: motion.MotionModel):
     gate = cfg.gate_probability if "gate" in cfg.robust_update else None
     hk = cfg.huber_k if "huber" in cfg.robust_update else None
     Q = m.noise(**densities(cfg, m))
@@ -92,6 +104,8 @@ def make_filter(cfg: FusionConfig, m: motion.MotionModel):
 
         models = [motion.model(name) for name in cfg.imm_models]
         bank = [UKF(mi, mi.noise(**densities(cfg, mi)), gate=gate, huber_k=hk) for mi in models]
+        for f in bank:
+            f.robust_kinds = ROBUST_KINDS
         M = len(bank)
         Pi = np.full((M, M), cfg.imm_switch / max(M - 1, 1))
         np.fill_diagonal(Pi, 1.0 - cfg.imm_switch)
@@ -172,10 +186,17 @@ def _odometer_streams(cfg, m, odo: OdometerSeries, cal: OdometerCorrection, t_gn
             if cfg.sigma_speed or v_var is None
             else np.sqrt(v_var)
         )
-        z = np.where(stop, 0.0, cal.scale * v)
-        s = np.where(stop, SIGMA_ZUPT, sv * cal.scale)
+        move = ~stop
         spd = motion.speed(m, lever_arm=cfg.lever_odometer, name="odometer speed")
-        streams.append((spd, t, z, (s**2)[:, None, None]))
+        streams.append(
+            (spd, t[move], cal.scale * v[move], ((sv[move] * cal.scale) ** 2)[:, None, None])
+        )
+        if stop.any():
+            # zero-velocity update: both velocity components are 0 (well defined for every
+            # model, where |v| of CV / ACT is not differentiable at rest)
+            zupt = motion.velocity(m, name="zero velocity")
+            R0 = np.broadcast_to(SIGMA_ZUPT**2 * np.eye(2), (int(stop.sum()), 2, 2))
+            streams.append((zupt, t[stop], np.zeros((int(stop.sum()), 2)), R0))
     if cfg.use_yaw_rate and w is not None and "omega" in m.state_names:
         sw = (
             np.full(t.size, cfg.sigma_yaw_rate or 0.01)

@@ -27,6 +27,7 @@ from tmmkit.motion.measurement import (
     heading,
     position,
     speed,
+    velocity,
     yaw_rate,
 )
 
@@ -58,6 +59,7 @@ __all__ = [
     "model",
     "position",
     "speed",
+    "velocity",
     "wrap",
     "yaw_rate",
 ]

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tmmkit.motion.base import MotionModel, _output
+from tmmkit.motion.base import HEADING_MIN_SPEED, MotionModel, _output
 from tmmkit.motion.special import phase_integrals, sinc_j0
 
 
@@ -99,8 +99,9 @@ class ACT(MotionModel):
         J = np.zeros((*x.shape[:-1], 6, 5))
         J[..., 0, 0] = 1.0
         J[..., 1, 1] = 1.0
-        J[..., 2, 2] = -vy * inv_v * inv_v
-        J[..., 2, 3] = vx * inv_v * inv_v
+        inv_v2 = np.where(v > HEADING_MIN_SPEED, inv_v * inv_v, 0.0)
+        J[..., 2, 2] = -vy * inv_v2
+        J[..., 2, 3] = vx * inv_v2
         J[..., 3, 2] = vx * inv_v
         J[..., 3, 3] = vy * inv_v
         J[..., 5, 4] = 1.0

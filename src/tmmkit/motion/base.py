@@ -25,6 +25,11 @@ from tmmkit.errors import InputError
 from tmmkit.motion.noise import GL_NODES, GL_WEIGHTS, discretise
 
 COMMON_NAMES = ("x", "y", "theta", "v", "a", "omega")
+
+HEADING_MIN_SPEED = 0.01
+"""[m/s] Below this speed the heading atan2(vy, vx) of a Cartesian-velocity state (CV, ACT) is
+noise: its derivative is taken as zero, so a lever arm or a heading measurement at rest adds no
+(unbounded, 1/v^2) information on the velocity."""
 """Order of the common kinematic state used for conversions between models and measurements."""
 
 

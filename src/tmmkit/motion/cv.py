@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tmmkit.motion.base import MotionModel
+from tmmkit.motion.base import HEADING_MIN_SPEED, MotionModel
 
 
 class CV(MotionModel):
@@ -60,7 +60,7 @@ class CV(MotionModel):
         v = np.sqrt(v2)
         ok = v > 0.0
         inv_v = np.divide(1.0, v, out=np.zeros_like(v), where=ok)
-        inv_v2 = inv_v * inv_v
+        inv_v2 = np.where(v > HEADING_MIN_SPEED, inv_v * inv_v, 0.0)
         J = np.zeros((*x.shape[:-1], 6, 4))
         J[..., 0, 0] = 1.0
         J[..., 1, 2] = 1.0

@@ -8,7 +8,10 @@ vehicle reference point and are rotated by the heading (thesis 3.1, Tab 11-12):
 - position: (x + lf cos theta - ll sin theta, y + lf sin theta + ll cos theta) [m];
 - speed: speed of the sensor point along the body axis, v - omega ll [m/s] (odometer);
 - yaw_rate: omega [rad/s];
-- heading: theta [rad] (an angle: its residuals are wrapped).
+- heading: theta [rad] (an angle: its residuals are wrapped);
+- velocity: (v cos theta, v sin theta) [m/s] of the reference point (no lever arm): the
+  zero-velocity update at stops, well defined for every model (|v| of CV/ACT is not
+  differentiable at v = 0).
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ import numpy as np
 from tmmkit.errors import InputError
 from tmmkit.motion.base import MotionModel
 
-KINDS = ("position", "speed", "yaw_rate", "heading")
+KINDS = ("position", "speed", "yaw_rate", "heading", "velocity")
 
 
 class MeasurementModel:
@@ -46,7 +49,7 @@ class MeasurementModel:
             self.lever_arm = la
         if kind == "yaw_rate" and not motion.common_known[5]:
             raise InputError(f"measurement {self.name}: model {motion.name} has no yaw-rate state")
-        self.dim = 2 if kind == "position" else 1
+        self.dim = 2 if kind in ("position", "velocity") else 1
         self.angle_mask = np.array([kind == "heading"] * self.dim)
         self.angle_index = np.flatnonzero(self.angle_mask)
         self._has_lever = bool(np.any(self.lever_arm != 0.0))
@@ -73,6 +76,8 @@ class MeasurementModel:
             return [names.index("omega")]
         if self.kind == "heading" and "theta" in names:
             return [names.index("theta")]
+        if self.kind == "velocity" and "vx" in names:
+            return [names.index("vx"), names.index("vy")]
         return None
 
     def __repr__(self) -> str:
@@ -112,6 +117,8 @@ class MeasurementModel:
             return (c[..., 3] - ll * c[..., 5])[..., None]
         if self.kind == "yaw_rate":
             return c[..., 5:6]
+        if self.kind == "velocity":
+            return np.stack([c[..., 3] * np.cos(th), c[..., 3] * np.sin(th)], -1)
         return c[..., 2:3]
 
     def _G(self, c: np.ndarray) -> np.ndarray:
@@ -129,6 +136,11 @@ class MeasurementModel:
             G[..., 0, 5] = -ll
         elif self.kind == "yaw_rate":
             G[..., 0, 5] = 1.0
+        elif self.kind == "velocity":
+            th, v = c[..., 2], c[..., 3]
+            cs, sn = np.cos(th), np.sin(th)
+            G[..., 0, 2], G[..., 0, 3] = -v * sn, cs
+            G[..., 1, 2], G[..., 1, 3] = v * cs, sn
         else:
             G[..., 0, 2] = 1.0
         return G
@@ -154,6 +166,11 @@ def position(motion: MotionModel, lever_arm=None, name: str = "position") -> Mea
 def speed(motion: MotionModel, lever_arm=None, name: str = "speed") -> MeasurementModel:
     """Odometer speed [m/s] of a wheel at ``lever_arm`` (v in CTRV/CTRA, |v| in CV/ACT)."""
     return MeasurementModel("speed", motion, lever_arm, name)
+
+
+def velocity(motion: MotionModel, name: str = "velocity") -> MeasurementModel:
+    """Velocity (east, north) [m/s] of the reference point: a zero-velocity update at stops."""
+    return MeasurementModel("velocity", motion, None, name)
 
 
 def yaw_rate(motion: MotionModel, name: str = "yaw_rate") -> MeasurementModel:
