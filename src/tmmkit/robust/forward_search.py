@@ -160,6 +160,24 @@ class _Subset:
             self.refactor()
         return enter
 
+    def grow(self, e2: np.ndarray, refactor_every: int) -> int | None:
+        """The usual step without interchange, at a fraction of :meth:`move`'s cost: if the k
+        units inside and the best unit outside are the k + 1 smallest of ``e2`` (every unit
+        inside is below the second best outside, strictly, so that ties take the general
+        path), add that unit and return it; else return None and leave the subset as it is."""
+        out = e2 + self.penalty
+        j = int(np.argmin(out))
+        out[j] = np.inf
+        if not (e2 * self.insf).max() < out.min():
+            return None
+        self.ins[j] = True
+        self.insf[j] = 1.0
+        self.penalty[j] = 1e300
+        self.add(j)
+        if self.updates >= refactor_every:
+            self.refactor()
+        return j
+
 
 def forward_search(
     A: np.ndarray,
@@ -247,8 +265,12 @@ def forward_search(
             d += fit.penalty
             rmin[k - init] = np.sqrt(d.min() / s2[j])
         if k < m:
-            enter = fit.move(_smallest(e2, k + 1), refactor_every)
-            entered[enter] = k + 1
+            j_new = fit.grow(e2, refactor_every)
+            if j_new is not None:
+                entered[j_new] = k + 1
+            else:
+                enter = fit.move(_smallest(e2, k + 1), refactor_every)
+                entered[enter] = k + 1
 
     if rule == "fsr":
         sig = fsr_signal(rmin, m, n, init)
