@@ -7,25 +7,14 @@ residual with q = [(m + 1)/2] (recomputed below from lqs's own coefficients to p
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 
+from robust_refs import DATASETS, load
 from tmmkit.errors import InputError, SingularMatrixError
-from tmmkit.io.tables import read_table
 from tmmkit.robust import fit
 from tmmkit.robust.lxs import c_steps, h_bounds, lms, lts, lts_objective, lts_raw_scale, resolve_h
 from tmmkit.robust.subsets import candidate_fits, elemental_subsets, random_subsets
-
-DATASETS = ["stackloss", "hbk", "starsCYG", "wood", "salinity", "coleman", "delivery", "aircraft",
-            "NOxEmissions"]
-
-
-def load(shared_data, name):
-    d = read_table(shared_data / "robust" / f"{name}.csv").data
-    ref = json.loads((shared_data / "robust" / f"{name}.json").read_text())
-    return np.column_stack([np.ones(len(d)), d[:, :-1]]), d[:, -1], ref
 
 
 @pytest.mark.parametrize("name", DATASETS)

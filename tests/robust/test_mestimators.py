@@ -7,15 +7,13 @@ rlm(psi.hampel, a = 1.7, b = 3.4, c = 8.5), scale.est = "MAD", LS start) and sta
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 import statsmodels.api as sm
 
+from robust_refs import DATASETS, load
 from tmmkit.adjustment.gauss_markov import least_squares
 from tmmkit.errors import InputError, SingularMatrixError
-from tmmkit.io.tables import read_table
 from tmmkit.robust import fit
 from tmmkit.robust.irls import ConvergenceWarning
 from tmmkit.robust.mestimators import (
@@ -26,15 +24,6 @@ from tmmkit.robust.mestimators import (
     mallows,
     mallows_mcd,
 )
-
-DATASETS = ["stackloss", "hbk", "starsCYG", "wood", "salinity", "coleman", "delivery", "aircraft",
-            "NOxEmissions"]
-
-
-def load(shared_data, name):
-    d = read_table(shared_data / "robust" / f"{name}.csv").data
-    ref = json.loads((shared_data / "robust" / f"{name}.json").read_text())
-    return np.column_stack([np.ones(len(d)), d[:, :-1]]), d[:, -1], ref
 
 
 def test_weight_functions_closed_form():

@@ -9,14 +9,12 @@ better, lmrob solving its scale equation less tightly), the S and MM coefficient
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 from scipy import integrate, stats
 
+from robust_refs import DATASETS, load
 from tmmkit.errors import InputError, SingularMatrixError
-from tmmkit.io.tables import read_table
 from tmmkit.robust.s_mm import (
     C_MM,
     C_S,
@@ -27,15 +25,6 @@ from tmmkit.robust.s_mm import (
     s_estimator,
     weight_bisquare,
 )
-
-DATASETS = ["stackloss", "hbk", "starsCYG", "wood", "salinity", "coleman", "delivery", "aircraft",
-            "NOxEmissions"]
-
-
-def load(shared_data, name):
-    d = read_table(shared_data / "robust" / f"{name}.csv").data
-    ref = json.loads((shared_data / "robust" / f"{name}.json").read_text())
-    return np.column_stack([np.ones(len(d)), d[:, :-1]]), d[:, -1], ref
 
 
 def test_bisquare_constants():
