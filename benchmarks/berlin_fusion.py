@@ -110,6 +110,8 @@ def main() -> None:
             lines.append(f"| - | {r['model']} | {r['filter']} | failed: {r['error']} |")
             continue
         for s in ("filtered", "smoothed"):
+            if f"{s}_delta2d_rmse" not in r:
+                continue
             lines.append(
                 f"| {s} | {r['model']} | {r['filter']} | "
                 + " | ".join(f"{r[f'{s}_{k}']:.2f}" for k in COLS)

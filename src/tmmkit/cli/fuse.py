@@ -74,8 +74,12 @@ def run_options(f):
         click.option(
             "--crs", help="'local' (default) or an EPSG code (also for e, n CSV columns)."
         ),
-        click.option("--origin", metavar="LAT,LON,H", help="Origin of a 'local' e, n CSV [deg, deg, m]."),
-        click.option("--odometer-gain", type=float, help="Odometer gain [pulses/m] for a pulses column."),
+        click.option(
+            "--origin", metavar="LAT,LON,H", help="Origin of a 'local' e, n CSV [deg, deg, m]."
+        ),
+        click.option(
+            "--odometer-gain", type=float, help="Odometer gain [pulses/m] for a pulses column."
+        ),
         click.option(
             "--gnss-method",
             type=click.Choice(["ls", "huber", "hampel", "bisquare", "snooping"]),
@@ -181,6 +185,8 @@ def print_run(console: Console, run) -> None:
         f"{run.info['seconds']:.1f} s"
     )
     console.print(f"odometer: scale {cal.scale:.5f}, yaw-rate bias {cal.yaw_rate_bias:.3e} rad/s")
+    for note in run.info.get("notes", []):
+        console.print(f"note: {note}")
     if run.evaluation is not None:
         console.print(metrics_table(run.evaluation.metrics), markup=False)
     if run.outage_drift:

@@ -30,6 +30,8 @@ from tmmkit.fusion.inputs import FusionInputs, load_inputs
 from tmmkit.io.odometer import OdometerSeries, resample
 from tmmkit.io.trajectory import LocalFrame, Trajectory
 
+PARTICLE_FILTERS = ("pf", "upf")
+"""Filters without a smoother (a particle smoother is not implemented): filtered output only."""
 SIGMA_ZUPT = 0.01
 """Sigma of the zero-velocity pseudo-measurement at stops [m/s]."""
 SIGMA_ZARU = 0.002
@@ -353,14 +355,18 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun
     seq = MeasurementSequence.from_streams(streams)
     x0, P0, t0 = initial_state(cfg, m, fixes, odo, cal)
     res = make_filter(cfg, m).run(seq, x0, P0, t0)
-    if cfg.smooth:
+    notes = []
+    smoothing = cfg.smooth and cfg.filter not in PARTICLE_FILTERS
+    if cfg.smooth and not smoothing:
+        notes.append(f"no smoother for the {cfg.filter} particle filter: filtered output only")
+    if smoothing:
         say("smoothing")
         res = smooth(res)
     solutions: dict[str, Trajectory] = {"gnss": inputs.gnss}
     if inputs.gnss_robust is not None:
         solutions["gnss_robust"] = inputs.gnss_robust
     solutions["filtered"] = trajectory_from(res, m, inputs.frame, False, "filtered")
-    if cfg.smooth:
+    if smoothing:
         solutions["smoothed"] = trajectory_from(res, m, inputs.frame, True, "smoothed")
     evaluation = drift = None
     if inputs.reference is not None:
@@ -374,7 +380,7 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun
         }
         evaluation = evaluate_solutions(solutions, inputs.reference, lever_arms=levers)
         if outages.size:
-            key = "smoothed" if cfg.smooth else "filtered"
+            key = "smoothed" if smoothing else "filtered"
             drift = {k: outage_drift(evaluation.comparisons[k], outages) for k in ("filtered", key)}
     info = {
         "seconds": time.perf_counter() - t_start,
@@ -386,6 +392,7 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun
         "n_events": int(res.t.size),
         "repairs": len(res.repairs),
         "calibration_estimate": None if estimated is None else estimated.as_dict(),
+        "notes": notes,
         "n_gated": int((res.status == 2).sum()),
         "n_downweighted": int((res.status == 3).sum()),
     }
