@@ -66,12 +66,13 @@ def main() -> None:
             "model": model,
             "filter": filt,
             "seconds": secs,
-            **{f"{s}_{k}": m[s][k] for s in ("filtered", "smoothed") for k in COLS},
+            **{f"{s}_{k}": m[s][k] for s in ("filtered", "smoothed") if s in m for k in COLS},
         }
         rows.append(row)
         print(
             f"{model:10s} {filt:6s} filtered RMSE {m['filtered']['delta2d_rmse']:6.2f}  "
-            f"smoothed RMSE {m['smoothed']['delta2d_rmse']:6.2f}  ({secs:.1f} s)"
+            f"smoothed RMSE {m.get('smoothed', {}).get('delta2d_rmse', float('nan')):6.2f}  "
+            f"({secs:.1f} s)"
         )
     fixes = {k: first.evaluation.metrics[k] for k in ("gnss", "gnss_robust")}
     drift = run_fusion(

@@ -69,22 +69,28 @@ def solve_normal(
     # Jacobi scaling makes the condition estimate independent of the units of the unknowns.
     Ns = N / np.outer(d, d)
     try:
-        c = sla.cho_factor(Ns, check_finite=False)
+        L = np.linalg.cholesky(Ns)
     except np.linalg.LinAlgError:
         raise SingularMatrixError(f"{what} is singular (rank-deficient design)") from None
-    rcond = (np.min(np.diag(c[0])) / np.max(np.diag(c[0]))) ** 2
-    if rcond < RCOND_LIMIT:
+    diag = np.diag(L)
+    rcond = (np.min(diag) / np.max(diag)) ** 2
+    if not rcond >= RCOND_LIMIT:
         raise SingularMatrixError(
             f"{what} is singular or ill-conditioned (reciprocal condition ~{rcond:.1e})"
         )
     rhs = np.asarray(rhs, dtype=float)
     scale = d if rhs.ndim == 1 else d[:, None]
-    x = sla.cho_solve(c, rhs / scale, check_finite=False) / scale
-    inv = None
-    if inverse:
-        inv = sla.cho_solve(c, np.eye(N.shape[0]), check_finite=False) / np.outer(d, d)
-        inv = 0.5 * (inv + inv.T)
-    return x, inv
+    # two triangular solves with the Cholesky factor (numpy: no wrapper overhead for the small
+    # systems of the iterative estimators)
+    Linv = sla.solve_triangular(L, np.eye(N.shape[0]), lower=True, check_finite=False) if inverse else None
+    if Linv is not None:
+        Nsinv = Linv.T @ Linv
+        x = (Nsinv @ (rhs / scale)) / scale
+        inv = Nsinv / np.outer(d, d)
+        return x, 0.5 * (inv + inv.T)
+    z = np.linalg.solve(L, rhs / scale)
+    x = np.linalg.solve(L.T, z) / scale
+    return x, None
 
 
 def wls(A: np.ndarray, y: np.ndarray, w: np.ndarray | None = None) -> np.ndarray:

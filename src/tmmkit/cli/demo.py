@@ -1,7 +1,7 @@
 """``tmmkit demo``: the main job on bundled real data.
 
 1. the Berlin Potsdamer Platz drive (smartLoc, TU Chemnitz, CC BY-SA 4.0): plain and robust GNSS
-   fixes from the raw pseudoranges, fused with the odometer (CTRA UKF with robust updates and
+   fixes from the raw pseudoranges, fused with the odometer (CTRA augmented UKF with robust updates and
    smoothing), against the ground truth;
 2. the robust suite on the thesis's levelling network (appendix 2) and on Brownlee's stack loss.
 """
@@ -77,7 +77,7 @@ def berlin_table(console: Console) -> None:
         gnss=data.path("berlin", "Berlin_Potsdamer_Platz_Input.txt"),
         reference=data.path("berlin", "Berlin_Potsdamer_Platz_GT.txt"),
         model="ctra",
-        filter="ukf",
+        filter="aukf",
     )
     steps = ["reading", "calibrating", "filtering", "smoothing", "evaluating"]
     with Progress(console=console, transient=True) as progress:

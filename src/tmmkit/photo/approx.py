@@ -52,8 +52,11 @@ def essential_candidates(
     cv2.setRNGSeed(seed)
     n1 = np.column_stack([xe1[:, 0], -xe1[:, 1]]) / c  # OpenCV normalised (y down)
     n2 = np.column_stack([xe2[:, 0], -xe2[:, 1]]) / c
-    E, mask = cv2.findEssentialMat(n1, n2, np.eye(3), method=cv2.RANSAC, prob=prob,
-                                   threshold=threshold_px / c)
+    try:
+        E, mask = cv2.findEssentialMat(n1, n2, np.eye(3), method=cv2.RANSAC, prob=prob,
+                                       threshold=threshold_px / c)
+    except cv2.error:  # degenerate input (e.g. no motion): OpenCV's solver asserts
+        E = None
     if E is None or E.shape[0] < 3:
         return ([], np.zeros(len(xe1), dtype=bool)) if return_mask else []
     out = []
