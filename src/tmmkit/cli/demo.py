@@ -90,7 +90,7 @@ def berlin_table(console: Console) -> None:
         run = run_fusion(cfg, progress=report)
     console.print(
         "[bold]Berlin Potsdamer Platz (smartLoc, TU Chemnitz, CC BY-SA 4.0): "
-        "2D difference to the ground truth [m][/]"
+        "2D difference to the ground truth \\[m][/]"
     )
     print_run(console, run)
     console.print()
