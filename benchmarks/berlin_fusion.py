@@ -77,12 +77,13 @@ def main() -> None:
     fixes = {k: first.evaluation.metrics[k] for k in ("gnss", "gnss_robust")}
     drift = run_fusion(
         make_config(
-            **base, model="ctra", filter="ekf", simulate_outages=args.outages, outage_length=30.0
+            **base, model="ctra", filter="aukf", simulate_outages=args.outages, outage_length=30.0
         )
     )
     d = {
         k: {
             "end_drift": v["end_drift"].tolist(),
+            "start_error": v["start_error"].tolist(),
             "windows": np.column_stack([v["t0"], v["t1"]]).tolist(),
             "summary": v["summary"],
         }
@@ -120,16 +121,18 @@ def main() -> None:
             )
     lines += [
         "",
-        f"Outages: {args.outages} windows of 30 s (CTRA EKF), drift at the end of each window [m]:",
+        f"Outages: {args.outages} windows of 30 s (CTRA AUKF), error before and drift at the end of each window [m]:",
         "",
-        "| solution | windows [s] | end drift per window | mean | median | max |",
-        "|---|---|---|---|---|---|",
+        "| solution | windows [s] | error before each window | end drift per window | mean | median | max |",
+        "|---|---|---|---|---|---|---|",
     ]
     for k, v in d.items():
         s = v["summary"]
         lines.append(
             f"| {k} | "
             + ", ".join(f"{a:.0f}-{b:.0f}" for a, b in v["windows"])
+            + " | "
+            + ", ".join(f"{x:.1f}" for x in v["start_error"])
             + " | "
             + ", ".join(f"{x:.1f}" for x in v["end_drift"])
             + f" | {s['drift_end_mean']:.1f} | {s['drift_end_median']:.1f} | {s['drift_end_max']:.1f} |"

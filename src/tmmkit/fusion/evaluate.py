@@ -296,11 +296,18 @@ def outage_drift(c: Comparison, windows) -> dict:
     last = np.where(has, inside.shape[1] - 1 - np.argmax(inside[:, ::-1], axis=1), 0)
     end = np.where(has, d[last], np.nan)
     peak = np.where(has, np.max(np.where(inside, d[None, :], -np.inf), axis=1), np.nan)
+    # the error just before each window: what the bridging started from
+    before = c.t[None, :] < w[:, :1]
+    has_b = before.any(axis=1)
+    last_b = np.where(has_b, before.shape[1] - 1 - np.argmax(before[:, ::-1], axis=1), 0)
+    start = np.where(has_b, d[last_b], np.nan)
     return {
         "t0": w[:, 0],
         "t1": w[:, 1],
         "end_drift": end,
         "max_drift": peak,
+        "start_error": start,
+        "growth": end - start,
         "n_empty": int((~has).sum()),
         "summary": error_metrics(end[has], "drift_end"),
     }
