@@ -110,8 +110,12 @@ def gauss_helmert(
     x = np.array(x0, dtype=float)
     l = np.asarray(l, dtype=float)
     blocked = l.ndim == 2
+    diagonal = False
     if blocked:
-        Q = _blocked_Qll(Qll, l.shape)
+        Qd = np.asarray(Qll, dtype=float)
+        # diagonal blocks given as (r, q) are used as such: elementwise products, no q x q work
+        diagonal = Qd.shape == l.shape
+        Q = Qd if diagonal else _blocked_Qll(Qll, l.shape)
     else:
         Q = np.asarray(Qll, dtype=float)
         if Q.ndim == 1:
@@ -129,15 +133,13 @@ def gauss_helmert(
             raise InputError(f"{r} conditions cannot determine {u} unknowns")
         if blocked:
             w = g + np.einsum("iq,iq->i", B, l - lhat)
-            QB = np.einsum("ipq,iq->ip", Q, B)  # Qll B' per block
+            QB = Q * B if diagonal else np.einsum("ipq,iq->ip", Q, B)  # Qll B' per block
             M = np.einsum("ip,ip->i", B, QB)
             if not np.all(M > 0):
                 raise NumericalError("a condition has zero variance (B Qll B' = 0)")
             Minv = 1.0 / M
             N = (A * Minv[:, None]).T @ A
-            dx, Qxx = solve_normal(
-                N, -(A.T @ (Minv * w)), what="Gauss-Helmert normal matrix", inverse=True
-            )
+            dx, _ = solve_normal(N, -(A.T @ (Minv * w)), what="Gauss-Helmert normal matrix")
             k = -Minv * (A @ dx + w)
             v = QB * k[:, None]
         else:
@@ -146,9 +148,8 @@ def gauss_helmert(
             M = B @ QB
             Mi, _ = solve_normal(M, np.column_stack([A, w]), what="condition cofactor B Qll B'")
             MA, Mw = Mi[:, :-1], Mi[:, -1]
-            dx, Qxx = solve_normal(
-                A.T @ MA, -(A.T @ Mw), what="Gauss-Helmert normal matrix", inverse=True
-            )
+            N = A.T @ MA
+            dx, _ = solve_normal(N, -(A.T @ Mw), what="Gauss-Helmert normal matrix")
             k = -(MA @ dx + Mw)
             v = QB @ k
         if not (np.all(np.isfinite(dx)) and np.all(np.isfinite(v))):
@@ -163,12 +164,11 @@ def gauss_helmert(
         ):
             converged = True
             break
-    # Quantities at the solution.
-    A, B = jacobians(x, lhat)
-    r, u = A.shape
+    # Quantities at the solution (Qxx from the normal matrix of the last linearisation).
+    _, Qxx = solve_normal(N, np.zeros(u), what="Gauss-Helmert normal matrix", inverse=True)
     f = r - u
     if blocked:
-        Qinv_v = np.linalg.solve(Q, v[..., None])[..., 0]
+        Qinv_v = v / Q if diagonal else np.linalg.solve(Q, v[..., None])[..., 0]
         vPv = float(np.einsum("iq,iq->", v, Qinv_v))
         cw = Minv
     else:
