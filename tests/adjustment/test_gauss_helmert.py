@@ -129,3 +129,18 @@ def test_singular_parametrisation_is_reported():
     l = np.column_stack([np.ones(5), np.arange(5.0)])  # vertical line: slope is undetermined
     with pytest.raises(SingularMatrixError):
         gauss_helmert(line_conditions, line_jacobians, np.zeros(2), l, np.ones((5, 2)), max_iter=3)
+
+
+def test_error_free_observation_and_iteration_limit():
+    # a zero in Qll (an error-free coordinate) is valid in the Gauss-Helmert model: x exact
+    rng = np.random.default_rng(9)
+    t = np.linspace(0, 10, 15)
+    l = np.column_stack([t, 0.5 + 0.9 * t + 0.1 * rng.normal(size=15)])
+    q = np.column_stack([np.zeros(15), np.ones(15)])  # x error-free: ordinary least squares
+    res = gauss_helmert(line_conditions, line_jacobians, np.zeros(2), l, q, tol=1e-13)
+    ols = np.polyfit(l[:, 0], l[:, 1], 1)[::-1]
+    np.testing.assert_allclose(res.params, ols, rtol=1e-10)
+    resid = l[:, 1] - ols[0] - ols[1] * l[:, 0]
+    assert res.sigma0 == pytest.approx(np.sqrt(resid @ resid / 13), rel=1e-10)
+    with pytest.raises(ValueError, match="max_iter"):
+        gauss_helmert(line_conditions, line_jacobians, np.zeros(2), l, q, max_iter=0)

@@ -185,3 +185,15 @@ def test_forward_search_plot_and_compare(capsys, tmp_path, shared_data):
     code, out, err = run(capsys, "robust", "compare", f, "--methods", "ls,huber,lts,forward-search")
     assert code == 0, err
     assert "forward-search" in out and "huber" in out
+
+
+def test_ls_rejected_observations_have_weight_zero(capsys, network, tmp_path):
+    pa, py, _ = network
+    out = tmp_path / "ls.json"
+    code, _, err = run(
+        capsys, "robust", "fit", "--design", pa, "--obs", py, "--method", "ls", "--json", out
+    )
+    assert code == 0, err
+    d = json.loads(out.read_text())
+    assert all(d["weights"][i] == 0.0 for i in d["outliers"])
+    assert sum(w == 1.0 for w in d["weights"]) == 9 - len(d["outliers"])

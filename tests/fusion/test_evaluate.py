@@ -24,9 +24,16 @@ FRAME = LocalFrame.enu(52.5, 13.37, 40.0)
 
 def _circle(t, r=50.0, w=0.1):
     """A vehicle on a circle, counter-clockwise: heading = w t + pi/2."""
-    return Trajectory(t=t, e=r * np.cos(w * t), n=r * np.sin(w * t), u=np.zeros_like(t),
-                      frame=FRAME, heading=w * t + np.pi / 2, speed=np.full(t.shape, r * w),
-                      name="ref")
+    return Trajectory(
+        t=t,
+        e=r * np.cos(w * t),
+        n=r * np.sin(w * t),
+        u=np.zeros_like(t),
+        frame=FRAME,
+        heading=w * t + np.pi / 2,
+        speed=np.full(t.shape, r * w),
+        name="ref",
+    )
 
 
 def test_metrics_by_hand():
@@ -105,8 +112,10 @@ def test_speed_vs_odometer_and_table():
     s = speed_vs_odometer(sol, odo)
     assert s["speed_diff_mean"] == pytest.approx(5.0 - 5.0 * 1.0065, abs=1e-12)
     assert s["n_epochs"] == t.size
-    rows = {"gnss": error_metrics(np.array([1.0, 2.0, 3.0])),
-            "ctra-ukf smoothed": error_metrics(np.array([0.5, 0.5]))}
+    rows = {
+        "gnss": error_metrics(np.array([1.0, 2.0, 3.0])),
+        "ctra-ukf smoothed": error_metrics(np.array([0.5, 0.5])),
+    }
     txt = metrics_table(rows)
     assert "ctra-ukf smoothed" in txt.splitlines()[3] and "2.00" in txt.splitlines()[2]
     assert metrics_table(rows, "markdown").startswith("| solution | mean | std | RMSE")

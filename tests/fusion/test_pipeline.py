@@ -227,3 +227,31 @@ def test_berlin_drive(shared_data):
     assert m["smoothed"]["n_epochs"] == 1372
     # the yaw-rate bias of this drive's odometry (truth-fitted dead reckoning: 9.9e-4 rad/s)
     assert r.calibration.yaw_rate_bias == pytest.approx(9.9e-4, abs=1.5e-4)
+
+
+def test_odometer_gain_flag_reaches_the_reader(drive, tmp_path, capsys):
+    d, _ = drive
+    code = main(
+        [
+            "fuse",
+            "--gnss",
+            str(d / "gnss_ll.csv"),
+            "--odometer",
+            str(d / "pulses.csv"),
+            "--odometer-gain",
+            "135.90",
+            "--reference",
+            str(d / "reference.csv"),
+            "--model",
+            "ctrv",
+            "--filter",
+            "ekf",
+            "--lever-gnss",
+            "0.8,0.3",
+            "--lever-reference",
+            "-0.5,0",
+        ]
+    )
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    assert "smoothed" in out.out

@@ -111,3 +111,67 @@ def test_berlin_plain_and_robust_fixes(shared_data):
     assert np.percentile(ls, 95) == pytest.approx(62, abs=3)
     rob = err2d(single_point_positioning(ep, method="bisquare", seed=0))
     assert np.median(rob) < 0.75 * np.median(ls)
+
+
+def _epochs(spec, rng, outliers=()):
+    """Epochs from (n_gps, n_glonass) per epoch, with +bias outliers at (epoch, satellite)."""
+    rx = np.asarray(geodetic_to_ecef(52.5096, 13.3760, 60.0))
+    rows = []
+    for t, (ng, nr) in enumerate(spec):
+        for s in range(ng + nr):
+            while True:
+                d = rng.normal(size=3)
+                X = 26_560e3 * d / np.linalg.norm(d)
+                if np.dot(X - rx, rx / np.linalg.norm(rx)) > 0.2 * np.linalg.norm(X - rx):
+                    break
+            system = 1 if s < ng else 4
+            rho = (
+                np.linalg.norm(X - rx)
+                + OMEGA_E / C_LIGHT * (X[0] * rx[1] - X[1] * rx[0])
+                + (100.0 if system == 1 else -50.0)
+                + 0.5 * rng.normal()
+            )
+            rho += 300.0 if (t, s) in outliers else 0.0
+            rows.append([t, rho, 1.0, *X, s, system, 45.0, 45.0])
+    a = np.array(rows)
+    pr = Pseudoranges(
+        a[:, 0],
+        a[:, 1],
+        a[:, 2],
+        a[:, 3:6],
+        a[:, 6].astype(int),
+        a[:, 7].astype(int),
+        a[:, 8],
+        a[:, 9],
+    )
+    return epochs_from_pseudoranges(pr), rx
+
+
+def test_an_epoch_without_one_constellation_keeps_the_robust_start_and_redundancy():
+    # epoch 1 has no GLONASS satellite: its clock column is empty (found in review)
+    errors = []
+    for trial in range(10):
+        ep, rx = _epochs([(6, 3), (8, 0)], np.random.default_rng(100 + trial), {(1, 0), (1, 1)})
+        r = single_point_positioning(ep, method="hampel", start="lts", seed=trial)
+        errors.append(np.linalg.norm(r.ecef[1] - rx))
+    assert np.median(errors) < 5.0  # two 300 m outliers among 8: the LTS start isolates them
+    ep, rx = _epochs([(6, 3), (5, 0)], np.random.default_rng(3))
+    r = single_point_positioning(ep, method="ls")
+    assert np.isfinite(r.sigma0[1])  # f = 5 - 4 = 1, not 5 - 5
+    ep, rx = _epochs([(6, 0), (6, 3)], np.random.default_rng(5), {(0, 2)})
+    r = single_point_positioning(ep, method="snooping")
+    assert r.rejected(0) == [2]
+    assert np.linalg.norm(r.ecef[0] - rx) < 5.0
+
+
+def test_priors_act_in_every_method():
+    ep, rx = _epochs([(8, 0)], np.random.default_rng(7))
+    h = float(ecef_to_geodetic(rx)[2])
+    # a 3-satellite epoch is solvable with height aiding
+    ep3, _ = _epochs([(3, 0)], np.random.default_rng(8))
+    for method in ("ls", "hampel", "snooping"):
+        assert single_point_positioning(ep3, method=method, height=h, sigma_height=0.5).ok.all()
+    shifted = rx + np.array([[30.0, -20.0, 0.0]])
+    plain = single_point_positioning(ep, method="snooping")
+    aided = single_point_positioning(ep, method="snooping", prior=(shifted, np.array([0.5])))
+    assert np.linalg.norm(aided.ecef[0] - plain.ecef[0]) > 10.0

@@ -77,8 +77,10 @@ def test_csv_latlon_en_and_ecef(tmp_path):
     lat = np.array([52.5, 52.5001, 52.5003])
     lon = np.array([13.37, 13.3702, 13.3705])
     h = np.array([40.0, 41.0, 42.0])
-    rows = "\n".join(f"{i},{a:.10f},{b:.10f},{c},{0.5 + i},{0.7}" for i, (a, b, c) in
-                     enumerate(zip(lat, lon, h, strict=True)))
+    rows = "\n".join(
+        f"{i},{a:.10f},{b:.10f},{c},{0.5 + i},{0.7}"
+        for i, (a, b, c) in enumerate(zip(lat, lon, h, strict=True))
+    )
     p = _write(tmp_path, "ll.csv", "time,lat,lon,h,sigma_e,sigma_n\n" + rows + "\n")
     tr = read_track(p)
     np.testing.assert_allclose(tr.latlon()[0], lat, atol=1e-11)

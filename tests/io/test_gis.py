@@ -22,11 +22,22 @@ def _layers():
     t = np.arange(0.0, 50.0, 0.5)
     e, n = 4.0 * t, 20.0 * np.sin(0.1 * t)
     th = np.arctan2(2.0 * np.cos(0.1 * t), 4.0)
-    smoothed = Trajectory(t=t, e=e, n=n, u=np.full(t.size, 1.5), frame=FRAME,
-                          sigma_e=np.full(t.size, 0.8), sigma_n=np.full(t.size, 0.9),
-                          speed=np.hypot(4.0, 2.0 * np.cos(0.1 * t)), heading=th,
-                          attrs={"prob_ctra": np.linspace(0.2, 0.9, t.size),
-                                 "prob_cv": np.linspace(0.8, 0.1, t.size)}, name="smoothed")
+    smoothed = Trajectory(
+        t=t,
+        e=e,
+        n=n,
+        u=np.full(t.size, 1.5),
+        frame=FRAME,
+        sigma_e=np.full(t.size, 0.8),
+        sigma_n=np.full(t.size, 0.9),
+        speed=np.hypot(4.0, 2.0 * np.cos(0.1 * t)),
+        heading=th,
+        attrs={
+            "prob_ctra": np.linspace(0.2, 0.9, t.size),
+            "prob_cv": np.linspace(0.8, 0.1, t.size),
+        },
+        name="smoothed",
+    )
     ref = Trajectory(t=t, e=e + 0.3, n=n - 0.4, frame=FRAME, name="reference")
     d = np.full(t.size, 0.5)
     d[:3] = np.nan
@@ -37,10 +48,18 @@ def test_geopackage_layers_and_attributes(tmp_path):
     layers, errors = _layers()
     paths = write_all(tmp_path, layers, errors)
     assert sorted(p.name for p in tmp_path.iterdir()) == [
-        "trajectory.csv", "trajectory.geojson", "trajectory.gpkg", "trajectory.kml"]
+        "trajectory.csv",
+        "trajectory.geojson",
+        "trajectory.gpkg",
+        "trajectory.kml",
+    ]
     names = {tuple(x) for x in pyogrio.list_layers(paths["gpkg"])}
-    assert names == {("smoothed_points", "Point"), ("smoothed_line", "LineString"),
-                     ("reference_points", "Point"), ("reference_line", "LineString")}
+    assert names == {
+        ("smoothed_points", "Point"),
+        ("smoothed_line", "LineString"),
+        ("reference_points", "Point"),
+        ("reference_line", "LineString"),
+    }
     meta, _, geom, fields = read(paths["gpkg"], layer="smoothed_points")
     assert meta["crs"] == "EPSG:4326"
     cols = dict(zip(meta["fields"], fields, strict=True))

@@ -20,12 +20,14 @@ from tmmkit.io.smartloc import read_smartloc
 def test_calibration_thesis_tab15():
     # Tab 15: mean readings at gain 1 and the lathe rates of the four 2-minute sessions.
     cal = calibrate_odometer([780, 872, 1343, 1713], [3.03, 3.39, 5.24, 6.68], 1.89)
-    np.testing.assert_allclose(cal.pulses_per_rev_sessions, [257.43, 257.23, 256.30, 256.44],
-                               atol=5e-3)
+    np.testing.assert_allclose(
+        cal.pulses_per_rev_sessions, [257.43, 257.23, 256.30, 256.44], atol=5e-3
+    )
     assert cal.pulses_per_rev == pytest.approx(256.85, abs=5e-3)
     assert cal.gain == pytest.approx(135.90, abs=5e-3)
-    assert cal.pulses_per_rev_std == pytest.approx(np.std([257.43, 257.23, 256.30, 256.44],
-                                                          ddof=1), abs=1e-2)
+    assert cal.pulses_per_rev_std == pytest.approx(
+        np.std([257.43, 257.23, 256.30, 256.44], ddof=1), abs=1e-2
+    )
     with pytest.raises(InputError, match="same number"):
         calibrate_odometer([1, 2], [1], 1.89)
     with pytest.raises(InputError, match="circumference"):
@@ -58,8 +60,9 @@ def test_odometer_csv_speed_and_pulses(tmp_path):
     s = v0 * t + 0.5 * a * t**2
     pulses = np.concatenate([[0.0], np.diff(s) * gain])
     q = tmp_path / "pulses.csv"
-    q.write_text("time,pulses\n" + "\n".join(f"{a_:.3f},{b:.12g}" for a_, b in zip(t, pulses,
-                                                                                  strict=True)))
+    q.write_text(
+        "time,pulses\n" + "\n".join(f"{a_:.3f},{b:.12g}" for a_, b in zip(t, pulses, strict=True))
+    )
     odo = read_odometer(q, gain=gain)
     np.testing.assert_allclose(odo.t, t[:-1] + 0.05, atol=1e-12)
     np.testing.assert_allclose(odo.speed, v0 + a * odo.t, atol=1e-9)

@@ -27,9 +27,10 @@ def drive(tmp_path_factory):
 
 def test_formats_detected(drive):
     d, _ = drive
-    assert [detect_format(d / f) for f in ("gnss_ll.csv", "gnss_utm.csv", "reference.csv",
-                                           "odometer.csv", "pulses.csv")] == [
-        "csv", "csv", "ecef-csv", "odometer-csv", "odometer-csv"]
+    assert [
+        detect_format(d / f)
+        for f in ("gnss_ll.csv", "gnss_utm.csv", "reference.csv", "odometer.csv", "pulses.csv")
+    ] == ["csv", "csv", "ecef-csv", "odometer-csv", "odometer-csv"]
 
 
 def test_gnss_in_every_crs_reads_back_exactly(drive):
@@ -49,8 +50,15 @@ def test_gnss_in_every_crs_reads_back_exactly(drive):
 def test_lever_arms_exact(drive):
     d, truth = drive
     ref = read_track(d / "reference.csv", frame=FRAME, name="reference")
-    gnss = Trajectory(t=truth["t"], e=truth["e"], n=truth["n"], u=truth["u"], frame=FRAME,
-                      heading=truth["heading"], name="gnss")
+    gnss = Trajectory(
+        t=truth["t"],
+        e=truth["e"],
+        n=truth["n"],
+        u=truth["u"],
+        frame=FRAME,
+        heading=truth["heading"],
+        name="gnss",
+    )
     # GNSS epochs are reference epochs (1 Hz of 10 Hz): with the lever arm from the antenna to
     # the reference point the difference is the 0.1 mm rounding of the files.
     c = compare(gnss, ref, lever_arm=LEVER_REF - LEVER_GNSS)
@@ -67,8 +75,9 @@ def test_noise_metrics_exact(drive):
     ref = read_track(d / "reference.csv", frame=FRAME)
     rng = np.random.default_rng(2016)
     de, dn = rng.normal(0, 2.0, 61), rng.normal(0, 2.0, 61)
-    gnss = Trajectory(t=truth["t"], e=truth["e"] + de, n=truth["n"] + dn, frame=FRAME,
-                      heading=truth["heading"])
+    gnss = Trajectory(
+        t=truth["t"], e=truth["e"] + de, n=truth["n"] + dn, frame=FRAME, heading=truth["heading"]
+    )
     m = evaluate(gnss, ref, lever_arm=LEVER_REF - LEVER_GNSS)
     expect = error_metrics(np.hypot(de, dn))
     for k, v in expect.items():
@@ -94,8 +103,10 @@ def test_odometer_speed_pulses_and_resampling(drive):
     # the speed is linear inside every interval (its kinks are on whole seconds).
     vm = np.interp(pul.t, sim[0], sim[5])
     np.testing.assert_allclose(pul.speed, vm, atol=1e-9)
-    sv = speed_vs_odometer(Trajectory(t=truth["t"], e=truth["e"], n=truth["n"], frame=FRAME,
-                                      speed=truth["speed"]), odo.scaled(1.0065))
+    sv = speed_vs_odometer(
+        Trajectory(t=truth["t"], e=truth["e"], n=truth["n"], frame=FRAME, speed=truth["speed"]),
+        odo.scaled(1.0065),
+    )
     assert sv["speed_diff_mean"] == pytest.approx(-0.0065 * truth["speed"].mean(), abs=1e-9)
 
 

@@ -32,3 +32,10 @@ def test_bad_lines_are_named(tmp_path, text, message):
     f.write_text(text)
     with pytest.raises(InputError, match=message):
         read_smartloc(f)
+
+
+def test_a_non_positive_pseudorange_variance_is_named(tmp_path):
+    f = tmp_path / "bad.txt"
+    f.write_text("pseudorange3 0 2e7 0 1 2 3 5 1 45 40\n")
+    with pytest.raises(InputError, match="line 1: the pseudorange variance must be positive"):
+        read_smartloc(f)

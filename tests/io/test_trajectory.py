@@ -63,9 +63,17 @@ def test_frame_errors():
 
 def _track(n=11, heading=None):
     t = np.arange(n, dtype=float)
-    return Trajectory(t=t, e=2.0 * t, n=-1.0 * t + 3.0, u=0.5 * t, frame=LocalFrame.enu(*ORIGIN),
-                      speed=np.full(n, np.hypot(2, 1)), heading=heading,
-                      attrs={"prob_cv": np.linspace(0, 1, n)}, name="test")
+    return Trajectory(
+        t=t,
+        e=2.0 * t,
+        n=-1.0 * t + 3.0,
+        u=0.5 * t,
+        frame=LocalFrame.enu(*ORIGIN),
+        speed=np.full(n, np.hypot(2, 1)),
+        heading=heading,
+        attrs={"prob_cv": np.linspace(0, 1, n)},
+        name="test",
+    )
 
 
 def test_interpolate_linear_and_cubic():
@@ -94,14 +102,17 @@ def test_interpolate_heading_across_pi():
 
 def test_lever_arm_rotation():
     th = np.array([0.0, np.pi / 2, np.pi, -np.pi / 4])
-    tr = Trajectory(t=np.arange(4.0), e=np.zeros(4), n=np.zeros(4),
-                    frame=LocalFrame.enu(*ORIGIN), heading=th)
+    tr = Trajectory(
+        t=np.arange(4.0), e=np.zeros(4), n=np.zeros(4), frame=LocalFrame.enu(*ORIGIN), heading=th
+    )
     la = tr.apply_lever_arm([1.0, 0.5])
     # forward 1 m, left 0.5 m: east/north for heading east, north, west, south-east.
-    np.testing.assert_allclose(la.e, [1.0, -0.5, -1.0, np.sqrt(0.5) + 0.5 * np.sqrt(0.5)],
-                               atol=1e-12)
-    np.testing.assert_allclose(la.n, [0.5, 1.0, -0.5, -np.sqrt(0.5) + 0.5 * np.sqrt(0.5)],
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        la.e, [1.0, -0.5, -1.0, np.sqrt(0.5) + 0.5 * np.sqrt(0.5)], atol=1e-12
+    )
+    np.testing.assert_allclose(
+        la.n, [0.5, 1.0, -0.5, -np.sqrt(0.5) + 0.5 * np.sqrt(0.5)], atol=1e-12
+    )
     with pytest.raises(InputError, match="heading"):
         _track().apply_lever_arm([1.0, 0.0])
 
@@ -121,8 +132,7 @@ def test_time_must_increase_and_shapes():
     with pytest.raises(InputError, match="epoch 2"):
         Trajectory(t=[0, 1, 1], e=[0, 0, 0], n=[0, 0, 0], frame=LocalFrame.enu(*ORIGIN))
     with pytest.raises(InputError, match="sigma_e has shape"):
-        Trajectory(t=[0, 1], e=[0, 0], n=[0, 0], sigma_e=[1, 2, 3],
-                   frame=LocalFrame.enu(*ORIGIN))
+        Trajectory(t=[0, 1], e=[0, 0], n=[0, 0], sigma_e=[1, 2, 3], frame=LocalFrame.enu(*ORIGIN))
 
 
 def test_to_frame_roundtrip():

@@ -107,6 +107,8 @@ def gauss_helmert(
     parametrisation with a datum defect, or too few conditions) and
     :class:`tmmkit.errors.NumericalError` if the iteration diverges to non-finite values.
     """
+    if int(max_iter) < 1:
+        raise InputError(f"max_iter must be at least 1, got {max_iter!r}")
     x = np.array(x0, dtype=float)
     l = np.asarray(l, dtype=float)
     blocked = l.ndim == 2
@@ -167,12 +169,13 @@ def gauss_helmert(
     # Quantities at the solution (Qxx from the normal matrix of the last linearisation).
     _, Qxx = solve_normal(N, np.zeros(u), what="Gauss-Helmert normal matrix", inverse=True)
     f = r - u
+    # v' Qll^-1 v = k' B Qll B' k = k' M k: Qll itself is never inverted (an error-free
+    # observation, a zero in Qll, is allowed)
     if blocked:
-        Qinv_v = v / Q if diagonal else np.linalg.solve(Q, v[..., None])[..., 0]
-        vPv = float(np.einsum("iq,iq->", v, Qinv_v))
+        vPv = float(np.sum(k * k * M))
         cw = Minv
     else:
-        vPv = float(v @ np.linalg.solve(Q, v))
+        vPv = float(k @ M @ k)
         cw = np.linalg.inv(M)
     sigma0 = float(np.sqrt(vPv / f)) if f > 0 else float("nan")
     return GaussHelmertResult(

@@ -153,9 +153,12 @@ class LSResult:
         return np.abs(self.w) > self.w_critical
 
     def redundancy_matrix(self) -> np.ndarray:
-        """R = I - A Qxx A' P (m x m), eq 6."""
+        """R = I - A Qxx A' P (m x m), eq 6; the rows of observations with zero weight (which
+        take no part) are zero, consistent with their redundancy number 0."""
         A = self.A
-        return np.eye(A.shape[0]) - (A @ self.cofactor @ A.T) * self.weights[None, :]
+        R = np.eye(A.shape[0]) - (A @ self.cofactor @ A.T) * self.weights[None, :]
+        R[self.weights == 0] = 0.0
+        return R
 
 
 def least_squares(

@@ -29,6 +29,7 @@ FLAG_KEYS = (
     "simulate_outages",
     "outage_length",
     "calibrate_scale",
+    "odometer_gain",
 )
 
 

@@ -58,7 +58,7 @@ def load_problem(
             if ts.data.shape != ty.data.shape:
                 raise InputError(f"{sigma}: expected {ty.data.shape[0]} sigmas in one column")
             if np.any(s <= 0):
-                line = int(np.flatnonzero(s <= 0)[0]) + 1 + int(ts.header)
+                line = ts.lines[int(np.flatnonzero(s <= 0)[0])]
                 raise InputError(f"{sigma}, line {line}: a sigma must be positive")
             w = 1.0 / s**2
         names = tA.columns if tA.header else [f"x{j + 1}" for j in range(tA.data.shape[1])]

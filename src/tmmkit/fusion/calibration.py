@@ -123,7 +123,11 @@ def calibrate_by_dead_reckoning(
             np.interp(odo_t, fixes_t, fixes_en[:, 1], left=np.nan, right=np.nan),
         ]
     )
-    ok = np.isfinite(G).all(axis=1)
+    # compare only where a fix is close in time: not along the chord across an outage or a gap
+    spacing = float(np.median(np.diff(fixes_t))) if fixes_t.size > 1 else 0.0
+    j = np.clip(np.searchsorted(fixes_t, odo_t), 1, max(fixes_t.size - 1, 1))
+    nearest = np.minimum(np.abs(odo_t - fixes_t[j - 1]), np.abs(fixes_t[j] - odo_t))
+    ok = np.isfinite(G).all(axis=1) & (nearest <= 1.5 * spacing + 1e-9)
     if ok.sum() < 20:
         return OdometerCorrection()
     sp = robust_scale / scale_prior_sigma

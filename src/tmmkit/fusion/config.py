@@ -129,6 +129,8 @@ def load_config(path: str | os.PathLike[str], **overrides) -> FusionConfig:
     except tomllib.TOMLDecodeError as e:
         raise InputError(f"{p}: not valid TOML ({e})") from None
     data = data.get("fusion", data)
+    if not isinstance(data, dict):
+        raise InputError(f"{p}: [fusion] must be a table of settings, got {type(data).__name__}")
     for key in ("gnss", "odometer", "reference", "out"):
         if isinstance(data.get(key), str):
             data[key] = (

@@ -93,6 +93,11 @@ def load_inputs(cfg: FusionConfig) -> FusionInputs:
                 min_cn0=cfg.gnss_min_cn0,
                 seed=cfg.seed,
             )
+            if not spp["robust"].ok.any():
+                raise InputError(
+                    f"{cfg.gnss}: the {cfg.gnss_method} fixes left no epoch with enough "
+                    f"satellites (C/N0 mask {cfg.gnss_min_cn0} dB-Hz): lower gnss_min_cn0"
+                )
             robust = spp_trajectory(spp["robust"], frame, "gnss_robust")
         if data.odometry is not None and cfg.odometer is None:
             from tmmkit.io.odometer import from_smartloc

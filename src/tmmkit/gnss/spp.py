@@ -27,6 +27,7 @@ Estimators (``method``):
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -39,6 +40,8 @@ from tmmkit.robust.s_mm import weight_bisquare
 OMEGA_E = 7.2921151467e-5
 """Earth rotation rate [rad/s] (WGS84)."""
 C_LIGHT = 299792458.0
+EARTH_RADIUS = 6_371_000.0
+"""Mean Earth radius [m] (the starting point of the iteration)."""
 """Speed of light [m/s]."""
 
 METHODS = ("ls", "huber", "hampel", "bisquare", "snooping")
@@ -189,7 +192,9 @@ def _priors(
     G = np.stack(rows, axis=1)
     dd = np.stack(mis, axis=1)
     W = np.stack(wts, axis=1)
-    bad = ~(np.isfinite(dd) & np.isfinite(W) & np.isfinite(G).all(axis=2))
+    # a prior needs a position to be linearised at: not before the iteration left the centre
+    located = np.linalg.norm(x[:, :3], axis=1) > 1e6
+    bad = ~(np.isfinite(dd) & np.isfinite(W) & np.isfinite(G).all(axis=2)) | ~located[:, None]
     return np.where(bad[..., None], 0.0, G), np.where(bad, 0.0, dd), np.where(bad, 0.0, W)
 
 
@@ -239,10 +244,9 @@ def _gauss_newton(
 ):
     x = x0.copy()
     ok = np.ones(x.shape[0], dtype=bool)
-    for k in range(max_iter):
+    for _ in range(max_iter):
         pred, A = _sat_geometry(ep, x)
-        # The height prior needs a position: it joins once the first iterations left the centre.
-        prior = _priors(x, height, sigma_height, horizontal) if k >= 3 else None
+        prior = _priors(x, height, sigma_height, horizontal)
         dx, Ninv, ok = _normal_solve(A, np.where(ep.valid, ep.rho - pred, 0.0), w, prior)
         x += dx
         if np.all(np.abs(dx[ok]) < tol):
@@ -252,9 +256,12 @@ def _gauss_newton(
 
 
 def _per_epoch_mad(z: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """MAD about the median of each epoch's used values (NaN for an epoch with none)."""
     zz = np.where(mask, z, np.nan)
-    med = np.nanmedian(zz, axis=1, keepdims=True)
-    return np.nanmedian(np.abs(zz - med), axis=1) / 0.6744897501960817
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # epochs without satellites: NaN
+        med = np.nanmedian(zz, axis=1, keepdims=True)
+        return np.nanmedian(np.abs(zz - med), axis=1) / 0.6744897501960817
 
 
 WEIGHTS = {
@@ -262,6 +269,17 @@ WEIGHTS = {
     "hampel": lambda u: hampel_weight(u, 1.7, 3.4, 8.5),
     "bisquare": lambda u: weight_bisquare(u, 4.685),
 }
+
+
+def _absent_clocks(ep: Epochs, used: np.ndarray) -> np.ndarray:
+    """(E, k) mask of the constellations with no used satellite in an epoch."""
+    present = (used[..., None] & (ep.clock_col[..., None] == np.arange(ep.n_clocks))).any(axis=1)
+    return ~present
+
+
+def _n_unknowns(ep: Epochs, used: np.ndarray) -> np.ndarray:
+    """Unknowns of each epoch: position + the clocks of the constellations it uses."""
+    return 3 + ep.n_clocks - _absent_clocks(ep, used).sum(axis=1)
 
 
 def _lts_start(
@@ -276,11 +294,27 @@ def _lts_start(
     """Per-epoch LTS on the linearised model (exact over tens of metres): best of random
     elemental subsets by the sum of the h smallest weighted squared residuals, batched."""
     E, S, u = A.shape
+    if S <= u:  # no epoch has more satellites than unknowns: nothing to trim
+        return x_ls
     nv = ep.valid.sum(axis=1)
     key = rng.random((E, n_subsets, S)) + np.where(ep.valid, 0.0, 2.0)[:, None, :]
     pick = np.argsort(key, axis=2)[:, :, :u]  # u valid satellites per subset
     As = np.take_along_axis(A[:, None], pick[..., None], axis=2)  # (E, K, u, u)
     es = np.take_along_axis(e[:, None], pick, axis=2)
+    # A constellation absent from an epoch has an all-zero clock column: its clock is fixed by a
+    # pseudo-row (clock = 0) in place of the last satellites of the subset, so the epoch's
+    # subsets have 3 + (present clocks) satellites and stay regular.
+    absent = _absent_clocks(ep, ep.valid)
+    n_abs = absent.sum(axis=1)
+    order = np.cumsum(absent, axis=1) - 1
+    ks = np.arange(n_subsets)
+    for j in range(ep.n_clocks):
+        ee = np.flatnonzero(absent[:, j])
+        if ee.size:
+            rows = (u - 1 - order[ee, j])[:, None]
+            As[ee[:, None], ks[None, :], rows, :] = 0.0
+            As[ee[:, None], ks[None, :], rows, 3 + j] = 1.0
+            es[ee[:, None], ks[None, :], rows] = 0.0
     det = np.linalg.det(As)
     good = np.abs(det) > 1e-9
     sol = np.linalg.solve(
@@ -289,14 +323,15 @@ def _lts_start(
     )[..., 0]
     r = e[:, None, :] - np.einsum("esu,eku->eks", A, sol)
     r2 = np.where(ep.valid[:, None, :], r * r * p[:, None, :], np.inf)
-    h = (nv + u + 1) // 2
+    u_e = u - n_abs
+    h = (nv + u_e + 1) // 2
     srt = np.sort(r2, axis=2)
     csum = np.cumsum(np.where(np.isfinite(srt), srt, 0.0), axis=2)
     obj = np.take_along_axis(csum, (h - 1)[:, None, None].repeat(n_subsets, 1), axis=2)[..., 0]
     obj = np.where(good, obj, np.inf)
     best = np.argmin(obj, axis=1)
     dx = sol[np.arange(E), best]
-    return x_ls + np.where((nv > u)[:, None], dx, 0.0)
+    return x_ls + np.where((nv > u_e)[:, None], dx, 0.0)
 
 
 @dataclass
@@ -335,24 +370,30 @@ class SPPResult:
 
 
 def _dops(ep: Epochs, A: np.ndarray, x: np.ndarray, mask: np.ndarray) -> dict[str, np.ndarray]:
-    from tmmkit.frames.geodetic import R_ecef_from_enu, ecef_to_geodetic
+    """GDOP, PDOP, HDOP, VDOP of the used satellites, HDOP/VDOP in each epoch's own local frame;
+    the clocks of absent constellations (fixed by a unit pseudo-observation) are left out."""
+    from tmmkit.frames.geodetic import ecef_to_geodetic
 
     _dx, Q, ok = _normal_solve(A, np.zeros(mask.shape), mask.astype(float))
-    good = np.isfinite(x[:, 0])
-    if not good.any():
-        nan = np.full(x.shape[0], np.nan)
-        return {"gdop": nan, "pdop": nan, "hdop": nan, "vdop": nan}
-    lat, lon, _ = ecef_to_geodetic(np.mean(x[good, :3], axis=0))
-    R = R_ecef_from_enu(float(lat), float(lon))
-    Qenu = np.einsum("ji,ejk,kl->eil", R, Q[:, :3, :3], R)
-    g = np.sqrt(np.trace(Q, axis1=1, axis2=2))
+    n_absent = _absent_clocks(ep, mask).sum(axis=1)
+    good = ok & np.isfinite(x[:, 0])
+    lat, lon, _ = ecef_to_geodetic(np.where(good[:, None], x[:, :3], EARTH_RADIUS))
+    la, lo = np.radians(lat), np.radians(lon)
+    east = np.stack([-np.sin(lo), np.cos(lo), np.zeros_like(lo)], axis=-1)
+    north = np.stack([-np.sin(la) * np.cos(lo), -np.sin(la) * np.sin(lo), np.cos(la)], axis=-1)
+    up = np.stack([np.cos(la) * np.cos(lo), np.cos(la) * np.sin(lo), np.sin(la)], axis=-1)
+    Qp = Q[:, :3, :3]
+
+    def var(a, b):
+        return np.einsum("ei,eij,ej->e", a, Qp, b)
+
     out = {
-        "gdop": g,
-        "pdop": np.sqrt(np.trace(Q[:, :3, :3], axis1=1, axis2=2)),
-        "hdop": np.sqrt(Qenu[:, 0, 0] + Qenu[:, 1, 1]),
-        "vdop": np.sqrt(Qenu[:, 2, 2]),
+        "gdop": np.sqrt(np.clip(np.trace(Q, axis1=1, axis2=2) - n_absent, 0.0, None)),
+        "pdop": np.sqrt(np.trace(Qp, axis1=1, axis2=2)),
+        "hdop": np.sqrt(var(east, east) + var(north, north)),
+        "vdop": np.sqrt(var(up, up)),
     }
-    return {k: np.where(ok, v, np.nan) for k, v in out.items()}
+    return {k: np.where(good, v, np.nan) for k, v in out.items()}
 
 
 def single_point_positioning(
@@ -395,6 +436,11 @@ def single_point_positioning(
     p = observation_weights(ep, weighting)
     E, _S = ep.rho.shape
     x0 = np.zeros((E, 3 + ep.n_clocks))
+    # start on the Earth's surface below the satellites' centroid (within ~1000 km): close
+    # enough for Gauss-Newton, and a position at which height / position priors can act at once
+    centroid = np.where(ep.valid[..., None], ep.sat_pos, 0.0).sum(axis=1)
+    norm = np.linalg.norm(centroid, axis=1, keepdims=True)
+    x0[:, :3] = np.where(norm > 0, EARTH_RADIUS * centroid / np.where(norm > 0, norm, 1.0), 0.0)
     x, e, A, Ninv, ok = _gauss_newton(
         ep, p, x0, max_iter=20, height=height, sigma_height=sigma_height, horizontal=prior
     )
@@ -422,7 +468,8 @@ def single_point_positioning(
     w_final = p * factor
     used = ep.valid & (factor > 0.5)
     n_used = used.sum(axis=1)
-    f = (w_final > 0).sum(axis=1) - (3 + ep.n_clocks)
+    n_prior = 0 if prior is None else 2 * np.isfinite(prior[0]).all(axis=1)
+    f = (w_final > 0).sum(axis=1) + (height is not None) + n_prior - _n_unknowns(ep, w_final > 0)
     vpv = (w_final * e * e).sum(axis=1)
     sigma0 = np.where(f > 0, np.sqrt(vpv / np.maximum(f, 1)), np.nan)
     s0 = np.where(np.isfinite(sigma0), np.maximum(sigma0, 1.0), 1.0)
@@ -464,7 +511,6 @@ def _snooping(
 
     crit = w_test_critical(alpha)
     factor = np.where(ep.valid, 1.0, 0.0)
-    u = 3 + ep.n_clocks
     rounds = 0
     while True:
         x, e, A, Ninv, ok = _gauss_newton(
@@ -476,7 +522,7 @@ def _snooping(
         qvv = np.where(w > 0, 1.0 / np.where(w > 0, p, 1.0) - h, 0.0)
         stat = np.where(qvv > 1e-9, np.abs(e) / np.sqrt(np.abs(qvv) + 1e-300), 0.0)
         stat = np.where(w > 0, stat, 0.0)
-        f = (w > 0).sum(axis=1) - u
+        f = (w > 0).sum(axis=1) - _n_unknowns(ep, w > 0)
         worst = np.argmax(stat, axis=1)
         top = stat[np.arange(stat.shape[0]), worst]
         reject = ok & (top > crit) & (f >= 2)

@@ -103,6 +103,10 @@ def read_smartloc(path: str | os.PathLike[str]) -> SmartLocData:
                 raise InputError(f"{p}, line {lineno}: {e}") from None
             if not all(np.isfinite(vals)):
                 raise InputError(f"{p}, line {lineno}: non-finite value")
+            if tag == "pseudorange3" and not vals[2] > 0:
+                raise InputError(
+                    f"{p}, line {lineno}: the pseudorange variance must be positive, got {vals[2]}"
+                )
             rows[tag].append(vals)
     if not any(rows.values()):
         raise InputError(f"{p}: no smartLoc records")

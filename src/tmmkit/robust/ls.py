@@ -44,7 +44,7 @@ def ls(
         method="ls",
         params=full.params,
         residuals=full.residuals,
-        weights=np.ones_like(full.residuals),
+        weights=(cleaned.weights > 0).astype(float),
         outliers=outliers,
         scale=full.sigma0,
         iterations=1 + rejected.size,
