@@ -80,17 +80,24 @@ def solve_normal(
         )
     rhs = np.asarray(rhs, dtype=float)
     scale = d if rhs.ndim == 1 else d[:, None]
-    # two triangular solves with the Cholesky factor (numpy: no wrapper overhead for the small
-    # systems of the iterative estimators)
-    Linv = sla.solve_triangular(L, np.eye(N.shape[0]), lower=True, check_finite=False) if inverse else None
-    if Linv is not None:
+    # two triangular solves with the Cholesky factor, straight through LAPACK (no wrapper
+    # overhead, no threads) for the small systems of the iterative estimators
+    if inverse:
+        # LAPACK's triangular inverse: a few microseconds for the small normal matrices, where a
+        # triangular solve against the identity wakes OpenBLAS threads (0.1-7 ms on 2 cores)
+        Linv, info = sla.lapack.dtrtri(L, lower=1)
+        if info != 0:
+            raise SingularMatrixError(f"{what} is singular (triangular factor not invertible)")
         Nsinv = Linv.T @ Linv
         x = (Nsinv @ (rhs / scale)) / scale
         inv = Nsinv / np.outer(d, d)
         return x, 0.5 * (inv + inv.T)
-    z = np.linalg.solve(L, rhs / scale)
-    x = np.linalg.solve(L.T, z) / scale
-    return x, None
+    z, info = sla.lapack.dtrtrs(L, rhs / scale, lower=1)
+    if info == 0:
+        z, info = sla.lapack.dtrtrs(L, z, lower=1, trans=1)
+    if info != 0:
+        raise SingularMatrixError(f"{what} is singular (triangular factor not invertible)")
+    return z / scale, None
 
 
 def wls(A: np.ndarray, y: np.ndarray, w: np.ndarray | None = None) -> np.ndarray:

@@ -81,11 +81,17 @@ def eight_point(v1: np.ndarray, v2: np.ndarray) -> tuple[list[tuple[np.ndarray, 
     _, s, Vt = np.linalg.svd(D, full_matrices=False)
     ratio = float(s[-2] / max(s[-1], 1e-300))
     U, _, Wt = np.linalg.svd(Vt[-1].reshape(3, 3))
-    if np.linalg.det(U) < 0:
+    if _det3(U) < 0:
         U = -U
-    if np.linalg.det(Wt) < 0:
+    if _det3(Wt) < 0:
         Wt = -Wt
     W = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
     b = U[:, 2]
     cands = [(U @ W @ Wt, b), (U @ W.T @ Wt, b)]
     return cands, ratio
+
+
+def _det3(M: np.ndarray) -> float:
+    """Determinant of a 3 x 3 matrix (plain floats: the sign of an orthogonal factor)."""
+    (a, b, c), (d, e, f), (g, h, i) = M.tolist()
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)

@@ -102,6 +102,30 @@ def solve_subsets(
     return x, done & ~failed
 
 
+def newton_step_common(
+    param: Parametrisation, v1: np.ndarray, v2: np.ndarray, subsets: np.ndarray, x0: np.ndarray
+) -> np.ndarray:
+    """One Newton step of every subset from the same start x0: the first iterate of
+    :func:`solve_subsets` (x0 kept where the step fails), for subsets given as indices (S, 5)
+    into the image vectors v1, v2 (n, 3).
+
+    At a common start the condition and its gradient of each tie point do not depend on the
+    subset: they are computed once per point and gathered into the 5 x 5 systems.
+    """
+    x0 = np.asarray(x0, dtype=float)
+    g, A = _newton_terms(param, x0[None], v1[None], v2[None])
+    gs, As = g[0][subsets], A[0][subsets]
+    with np.errstate(all="ignore"):
+        try:
+            dx = np.linalg.solve(As, -gs[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            dx = batched_solve(As, -gs)
+    x = x0 + dx
+    bad = ~np.all(np.isfinite(x), axis=1) | np.any(np.abs(x[:, 2:]) > 1.5, axis=1)
+    x[bad] = x0
+    return x
+
+
 def batched_solve(A: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Solve A_s x_s = y_s for stacked small systems A (S, n, n), y (S, n) by Gaussian elimination
     with partial pivoting, vectorised over S, after column equilibration. Singular systems (a
@@ -134,21 +158,53 @@ def batched_solve(A: np.ndarray, y: np.ndarray) -> np.ndarray:
     return x
 
 
-def subset_residuals(param: Parametrisation, x: np.ndarray, v1: np.ndarray,
-                     v2: np.ndarray) -> np.ndarray:
-    """|g| / |dg/dl| [px] of all tie points (n) under each solution x (S, 5): (S, n).
+BLOCK_MULTIPLY_ADDS = 131072
+"""Matrix products here are split into row blocks of at most this many multiply-adds: BLAS
+(OpenBLAS) runs larger products on several threads, whose start-up costs more than these thin
+products on a small machine and delays the small solves that follow."""
 
-    dg/d(xi1, eta1) = (b x p2)_(x, y); dg/d(xi2, eta2) = (p1 x b) . R[:, 0 or 1].
-    """
+
+def row_blocks_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a (r, k) @ b (k, n), computed in row blocks of at most ``BLOCK_MULTIPLY_ADDS``."""
+    r, k = a.shape
+    step = max(1, BLOCK_MULTIPLY_ADDS // max(k * b.shape[1], 1))
+    if r <= step:
+        return a @ b
+    out = np.empty((r, b.shape[1]))
+    for i in range(0, r, step):
+        np.matmul(a[i:i + step], b, out=out[i:i + step])
+    return out
+
+
+def essential_forms(param: Parametrisation, x: np.ndarray) -> np.ndarray:
+    """E = [b]x R (S, 3, 3) of the solutions x (S, 5): g = v1' E v2 for every tie point."""
     R = batch_matrix(x[:, 2:])
     b = _base(param, x)
-    P = R @ v2.T  # (S, 3, n)
-    p0, p1_, p2_ = P[:, 0], P[:, 1], P[:, 2]
-    a0, a1, a2 = v1[:, 0], v1[:, 1], v1[:, 2]
     b0, b1, b2 = b[:, 0:1], b[:, 1:2], b[:, 2:3]
-    e0, e1, e2 = b1 * p2_ - b2 * p1_, b2 * p0 - b0 * p2_, b0 * p1_ - b1 * p0  # b x p2
-    g = a0 * e0 + a1 * e1 + a2 * e2
-    d0, d1, d2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0  # p1 x b
-    c0 = d0 * R[:, 0, 0:1] + d1 * R[:, 1, 0:1] + d2 * R[:, 2, 0:1]
-    c1 = d0 * R[:, 0, 1:2] + d1 * R[:, 1, 1:2] + d2 * R[:, 2, 1:2]
-    return np.abs(g) / np.sqrt(e0 * e0 + e1 * e1 + c0 * c0 + c1 * c1)
+    E = np.empty_like(R)
+    E[:, 0] = b1 * R[:, 2] - b2 * R[:, 1]
+    E[:, 1] = b2 * R[:, 0] - b0 * R[:, 2]
+    E[:, 2] = b0 * R[:, 1] - b1 * R[:, 0]
+    return E
+
+
+def subset_residuals(param: Parametrisation, x: np.ndarray, v1: np.ndarray,
+                     v2: np.ndarray, *, squared: bool = False) -> np.ndarray:
+    """|g| / |dg/dl| [px] of all tie points (n) under each solution x (S, 5): (S, n); with
+    ``squared`` their squares g^2 / |dg/dl|^2.
+
+    With E = [b]x R: g = v1' E v2 = vec(E) . (v1 (x) v2); dg/d(xi1, eta1) = (E v2)_(x, y) (the
+    base times the ray p2) and dg/d(xi2, eta2) = (E' v1)_(x, y). Each is one matrix product over
+    all subsets and points.
+    """
+    E = essential_forms(param, x)
+    S, n = len(x), len(v1)
+    O = (v1[:, :, None] * v2[:, None, :]).reshape(n, 9)
+    g = row_blocks_product(E.reshape(S, 9), O.T)
+    H2 = row_blocks_product(E[:, :2].reshape(2 * S, 3), v2.T).reshape(S, 2, n)
+    H1 = row_blocks_product(E[:, :, :2].transpose(0, 2, 1).reshape(2 * S, 3), v1.T)
+    H1 = H1.reshape(S, 2, n)
+    den = np.einsum("skn,skn->sn", H2, H2) + np.einsum("skn,skn->sn", H1, H1)
+    if squared:
+        return g * g / den
+    return np.abs(g) / np.sqrt(den)

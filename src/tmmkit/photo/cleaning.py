@@ -29,11 +29,11 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
-from scipy import stats
+from scipy import special
 
 from tmmkit.errors import InputError, NumericalError
 from tmmkit.photo.approx import eight_point, essential_candidates
-from tmmkit.photo.batch import solve_subsets, subset_residuals
+from tmmkit.photo.batch import newton_step_common, solve_subsets, subset_residuals
 from tmmkit.photo.coplanarity import CoplanarityModel, image_vectors
 from tmmkit.photo.relor import (
     RelativeOrientation,
@@ -50,6 +50,7 @@ METHODS = ("none", "lms", "lts", "lms+ransac", "lms+fs", "lts+ransac", "lts+fs")
 P = 5
 RELINEARISE = 10
 TOP_K = 50
+_FLOAT_MAX = np.finfo(float).max
 
 
 @dataclass
@@ -122,19 +123,32 @@ def pick_zone_points(zones: np.ndarray, per_zone: int, rng: np.random.Generator)
 
 @lru_cache(maxsize=8)
 def _all_combinations(k: int) -> np.ndarray:
-    return np.array(list(itertools.combinations(range(k), P)), dtype=np.int64).reshape(-1, P)
+    out = np.array(list(itertools.combinations(range(k), P)), dtype=np.int64).reshape(-1, P)
+    out.setflags(write=False)
+    return out
 
 
 def spread_combinations(zone_of: np.ndarray, n_cols: int = 3) -> np.ndarray:
     """The 5-combinations (indices into ``zone_of``) with every point in a different zone,
-    spanning at least 2 zone rows and 2 zone columns (the thesis's pre-filter for spread)."""
+    spanning at least 2 zone rows and 2 zone columns (the thesis's pre-filter for spread).
+
+    The result depends only on the zone pattern (usually the same for every pair: 2 points in
+    each of the 9 zones), so it is cached; the returned array is read-only.
+    """
+    return _spread_combinations(tuple(np.asarray(zone_of).tolist()), n_cols)
+
+
+@lru_cache(maxsize=32)
+def _spread_combinations(zone_of: tuple[int, ...], n_cols: int) -> np.ndarray:
     combos = _all_combinations(len(zone_of))
-    z = zone_of[combos]
+    z = np.array(zone_of, dtype=np.int64)[combos]
     zs = np.sort(z, axis=1)
     n_zones = 1 + np.sum(np.diff(zs, axis=1) != 0, axis=1)
     rows, cols = z // n_cols, z % n_cols
     keep = (n_zones == P) & (np.ptp(rows, axis=1) >= 1) & (np.ptp(cols, axis=1) >= 1)
-    return combos[keep]
+    out = combos[keep]
+    out.setflags(write=False)
+    return out
 
 
 def _criterion(r2: np.ndarray, h: int, kind: str) -> np.ndarray:
@@ -270,18 +284,20 @@ def clean_tiepoints(
     kind = method.split("+")[0]
     # Stage 1: one Newton step on every subset from the robust start (quadratic convergence: a
     # clean subset is then within ~(start error)^2 of its solution), ranked on the zone points.
-    xs, _ = solve_subsets(param, v1[sel], v2[sel], x0, max_iter=1)
+    xs = newton_step_common(param, v1[zp], v2[zp], combos, x0)
     finite = np.all(np.isfinite(xs), axis=1)
-    r_zone = subset_residuals(param, xs[finite], v1[zp], v2[zp]) ** 2
+    r_zone = subset_residuals(param, xs[finite], v1[zp], v2[zp], squared=True)
     hz = max(P + 1, int(np.floor(h_fraction * len(zp))))
-    crit = _criterion(np.nan_to_num(r_zone, nan=np.inf), hz, kind)
+    # as np.nan_to_num(r_zone, nan=np.inf): undefined residuals rank last, infinite ones before
+    r_zone = np.where(np.isnan(r_zone), np.inf, np.minimum(r_zone, _FLOAT_MAX))
+    crit = _criterion(r_zone, hz, kind)
     top = np.flatnonzero(finite)[np.argsort(crit)[:TOP_K]]
     # Stage 2: the best subsets solved to convergence, ranked on all tie points.
     xt, ok = solve_subsets(param, v1[sel[top]], v2[sel[top]], xs[top])
     if not np.any(ok):
         raise NumericalError("no 5-point subset could be solved: the tie points are degenerate")
     top, xt = top[ok], xt[ok]
-    r_all = subset_residuals(param, xt, v1, v2) ** 2
+    r_all = subset_residuals(param, xt, v1, v2, squared=True)
     h = max(P + 1, int(np.floor(h_fraction * n)))
     ibest = int(np.argmin(_criterion(r_all, h, kind)))
     best, x_ref = top[ibest], xt[ibest]
@@ -337,11 +353,16 @@ def fs_envelope(m: np.ndarray, n: int | np.ndarray, level: float) -> np.ndarray:
     inflated by the consistency factor of the variance estimated from the m smallest residuals,
     Var(Z | |Z| < a) = 1 - 2 a phi(a) / (2 Phi(a) - 1), a = Phi^-1((1 + m/n)/2)."""
     m = np.asarray(m, dtype=float)
-    q = stats.beta.ppf(level, m + 1, n - m)
-    x = stats.norm.ppf((1.0 + q) / 2.0)
-    a = stats.norm.ppf((1.0 + m / n) / 2.0)
-    var = 1.0 - 2.0 * a * stats.norm.pdf(a) / (2.0 * stats.norm.cdf(a) - 1.0)
+    # scipy.special's functions behind scipy.stats' beta.ppf, norm.ppf, norm.pdf and norm.cdf
+    q = special.betaincinv(m + 1, n - m, level)
+    x = special.ndtri((1.0 + q) / 2.0)
+    a = special.ndtri((1.0 + m / n) / 2.0)
+    pdf = np.exp(-(a**2) / 2.0) / _SQRT_2PI
+    var = 1.0 - 2.0 * a * pdf / (2.0 * special.ndtr(a) - 1.0)
     return x / np.sqrt(var)
+
+
+_SQRT_2PI = np.sqrt(2 * np.pi)
 
 
 def _forward_search(l, c, sig, res_ref, start, level, m0: int):
@@ -365,32 +386,37 @@ def _forward_search(l, c, sig, res_ref, start, level, m0: int):
     x = params_from_relative(param, *start)
     inside = np.zeros(n, dtype=bool)
     inside[first] = True
-    sizes, rmin, subsets = [], [], []
+    var_l = sig**2
+    rmin, subsets = [], []
+    beta = np.zeros(P)  # the subset's update of the linearisation point x
     for m in range(m0, n):
         if (m - m0) % RELINEARISE == 0:
+            x = x + beta
             g = model.conditions(x, l)
             A, B = model.jacobians(x, l)
-            sM = np.sqrt(np.einsum("iq,iq->i", B * B, sig**2))
-            X, y, x_lin = A / sM[:, None], -g / sM, x.copy()
-        Xs = X[inside]
+            sM = np.sqrt(np.einsum("iq,iq->i", B * B, var_l))
+            X, y = A / sM[:, None], -g / sM
+            Xy = np.column_stack([X, y])
+        Z = Xy[inside]
+        G = Z.T @ Z  # (X'X, X'y) of the subset
         try:
-            Ninv = np.linalg.inv(Xs.T @ Xs)
+            Ninv = np.linalg.inv(G[:P, :P])
         except np.linalg.LinAlgError:
             raise NumericalError("Forward Search: singular subset") from None
-        beta = Ninv @ (Xs.T @ y[inside])
+        beta = Ninv @ G[:P, P]
         e = y - X @ beta
-        s2 = float(np.sum(e[inside] ** 2) / max(m - P, 1))
-        hlev = np.sum((X @ Ninv) * X, axis=1)
+        e_in = e[inside]
+        s2 = float(e_in @ e_in) / max(m - P, 1)
+        hlev = np.einsum("ij,ij->i", X @ Ninv, X)
+        # deletion residuals outside the subset (eq 15), scaled residuals inside
+        infl = np.where(inside, np.maximum(1.0 - hlev, 1e-9), 1.0 + hlev)
+        score = np.abs(e) / np.sqrt(s2 * infl)
         out = ~inside
-        dres = np.abs(e) / np.sqrt(s2 * (1.0 + hlev))
-        sizes.append(m)
-        rmin.append(float(dres[out].min()))
-        subsets.append(inside.copy())
-        x = x_lin + beta
-        score = np.where(inside, np.abs(e) / np.sqrt(s2 * np.clip(1.0 - hlev, 1e-9, None)), dres)
+        rmin.append(float(score[out].min()))
+        subsets.append(inside)
         inside = np.zeros(n, dtype=bool)
         inside[np.argpartition(score, m)[: m + 1]] = True
-    sizes_a, rmin_a = np.array(sizes), np.array(rmin)
+    sizes_a, rmin_a = np.arange(m0, n), np.array(rmin)
     env99 = fs_envelope(sizes_a, n, 0.99)
     envL = fs_envelope(sizes_a, n, level)
     above = rmin_a > envL
@@ -405,18 +431,28 @@ def _forward_search(l, c, sig, res_ref, start, level, m0: int):
         # the envelope of n* < n lies above that of n.
         nst = np.arange(m_signal + 1, n + 1)
         late = sizes_a >= m_signal
-        mm, nn = np.meshgrid(sizes_a[late], nst)
-        valid = mm < nn
-        env = np.full(mm.shape, np.inf)
-        env[valid] = fs_envelope(mm[valid], nn[valid], 0.99)
-        exits = np.any(rmin_a[late][None, :] > env, axis=1)
-        k = int(np.argmax(exits)) if exits.any() else len(nst)
+        k = _first_exit(sizes_a[late], rmin_a[late], nst)
         clean = int(nst[k - 1]) if k > 0 else m_signal
     inl = np.ones(n, dtype=bool) if clean >= n else subsets[clean - m0]
     monitor = {"m": sizes_a.tolist(), "min_deletion_residual": rmin_a.tolist(),
                "envelope_99": env99.tolist(), f"envelope_{level:g}": envL.tolist(),
                "signal_m": m_signal, "n_clean": int(inl.sum())}
     return inl, monitor
+
+
+def _first_exit(m: np.ndarray, rmin: np.ndarray, n_star: np.ndarray, block: int = 8) -> int:
+    """Index of the first sample size in ``n_star`` whose 99 % envelope the trajectory (rmin at
+    the subset sizes m) leaves at some m < n*; len(n_star) when it stays inside all of them.
+    The envelopes are evaluated ``block`` sample sizes at a time, up to the first exit."""
+    for start in range(0, len(n_star), block):
+        mm, nn = np.meshgrid(m, n_star[start:start + block])
+        valid = mm < nn
+        env = np.full(mm.shape, np.inf)
+        env[valid] = fs_envelope(mm[valid], nn[valid], 0.99)
+        exits = np.any(rmin[None, :] > env, axis=1)
+        if exits.any():
+            return start + int(np.argmax(exits))
+    return len(n_star)
 
 
 def outlier_clusters(xe1: np.ndarray, outliers: np.ndarray, residuals: np.ndarray,

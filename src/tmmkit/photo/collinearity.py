@@ -117,6 +117,27 @@ def absolute_orientation(x: np.ndarray, X: np.ndarray, weights: np.ndarray | Non
     return Similarity(m, R, X0, res, float(np.sqrt(np.mean(np.sum(res * res, axis=1)))))
 
 
+def ray_parameters(O2: np.ndarray, d1: np.ndarray, d2: np.ndarray, *, points: bool = False):
+    """Parameters (lambda1, lambda2) of the closest points of the rays X = lambda1 d1 (centre 0)
+    and X = O2 + lambda2 d2, with ``points`` also their midpoint X.
+
+    The arrays broadcast against each other along all but the last axis (3,); lambda > 0 means
+    in front of the camera, NaN marks (near) parallel rays.
+    """
+    a = np.einsum("...j,...j->...", d1, d1)
+    bb = np.einsum("...j,...j->...", d1, d2)
+    cc = np.einsum("...j,...j->...", d2, d2)
+    e1 = np.einsum("...j,...j->...", d1, O2)
+    e2 = np.einsum("...j,...j->...", d2, O2)
+    det = a * cc - bb * bb
+    det = np.where(np.abs(det) <= 1e-15 * a * cc, np.nan, det)
+    l1 = (cc * e1 - bb * e2) / det
+    l2 = (bb * e1 - a * e2) / det
+    if not points:
+        return l1, l2
+    return l1, l2, 0.5 * (d1 * l1[..., None] + (O2 + d2 * l2[..., None]))
+
+
 def intersect_two_rays(
     O2: np.ndarray, d1: np.ndarray, d2: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -125,16 +146,7 @@ def intersect_two_rays(
     Closed-form midpoint of the common perpendicular; returns (X, lambda1, lambda2, gap), where
     gap is the distance between the rays and lambda > 0 means in front of the camera.
     """
-    a = np.einsum("ij,ij->i", d1, d1)
-    bb = np.einsum("ij,ij->i", d1, d2)
-    cc = np.einsum("ij,ij->i", d2, d2)
-    e1 = d1 @ O2
-    e2 = d2 @ O2
-    det = a * cc - bb * bb
-    bad = np.abs(det) <= 1e-15 * a * cc
-    det = np.where(bad, np.nan, det)
-    l1 = (cc * e1 - bb * e2) / det
-    l2 = (bb * e1 - a * e2) / det
+    l1, l2 = ray_parameters(O2, d1, d2)
     P1 = d1 * l1[:, None]
     P2 = O2 + d2 * l2[:, None]
     return 0.5 * (P1 + P2), l1, l2, np.linalg.norm(P1 - P2, axis=1)

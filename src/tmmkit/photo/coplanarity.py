@@ -20,15 +20,16 @@ R = Rx(omega) Ry(phi) Rz(kappa) (active, photogrammetric; :mod:`tmmkit.frames.ro
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from tmmkit.errors import InputError
-from tmmkit.frames.rotations import matrix_from_opk, skew
 
 AXES = "xyz"
 MODELS = ("asymmetric", "symmetric")
+_FREE_AXES = {0: (1, 2), 1: (0, 2), 2: (0, 1)}
 
 
 @dataclass(frozen=True)
@@ -49,7 +50,7 @@ class Parametrisation:
 
     @property
     def free_axes(self) -> tuple[int, int]:
-        return tuple(i for i in range(3) if i != self.fixed_axis)  # type: ignore[return-value]
+        return _FREE_AXES[self.fixed_axis]
 
     @property
     def names(self) -> list[str]:
@@ -68,47 +69,75 @@ class Parametrisation:
     def geometry(self, x: np.ndarray):
         """(R1, b, db [2 x 3 or 0 x 3], R2) at the parameters x (5,), angles in rad; db are the
         derivatives of b by the free base components (asymmetric form only)."""
-        x = np.asarray(x, dtype=float)
-        R2 = matrix_from_opk(x[2], x[3], x[4])
-        b = np.zeros(3)
-        b[self.fixed_axis] = self.b_fixed
+        xs = np.asarray(x, dtype=float).tolist()
+        b = self._base(xs)
+        R2 = np.array(opk_rows(*xs[2:]))
         j, k = self.free_axes
         if self.model == "asymmetric":
-            b[j], b[k] = x[0], x[1]
             db = np.zeros((2, 3))
             db[0, j] = db[1, k] = 1.0
-            return np.eye(3), b, db, R2
-        angles = np.zeros(3)
-        angles[j], angles[k] = x[0], x[1]
-        return matrix_from_opk(*angles), b, np.zeros((0, 3)), R2
+            return np.eye(3), np.array(b), db, R2
+        return np.array(opk_rows(*self._angles1(xs))), np.array(b), np.zeros((0, 3)), R2
+
+    def _base(self, xs: list[float]) -> list[float]:
+        """The base b at the parameters xs (plain floats)."""
+        b = [0.0, 0.0, 0.0]
+        b[self.fixed_axis] = float(self.b_fixed)
+        if self.model == "asymmetric":
+            j, k = self.free_axes
+            b[j], b[k] = xs[0], xs[1]
+        return b
+
+    def _angles1(self, xs: list[float]) -> list[float]:
+        """(omega1, phi1, kappa1) of the symmetric form (the angle about the base axis zero)."""
+        angles = [0.0, 0.0, 0.0]
+        j, k = self.free_axes
+        angles[j], angles[k] = xs[0], xs[1]
+        return angles
 
     def relative(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(R, b) in the common convention: R = R1' R2 rotates frame-2 image vectors into frame 1;
         b = R1' b in frame 1, scaled so that its component ``fixed_axis`` equals ``b_fixed`` for
         the asymmetric form (for the symmetric form: |b| = |b_fixed|)."""
+        if self.model == "asymmetric":  # R1 = I
+            xs = np.asarray(x, dtype=float).tolist()
+            return np.array(opk_rows(*xs[2:])), np.array(self._base(xs))
         R1, b, _, R2 = self.geometry(x)
         return R1.T @ R2, R1.T @ b
 
 
-def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product of (n, 3) arrays (either may be a single (3,) vector); faster than
-    np.cross for the small arrays of one adjustment."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = a1 * b2 - a2 * b1
-    out[..., 1] = a2 * b0 - a0 * b2
-    out[..., 2] = a0 * b1 - a1 * b0
-    return out
+def opk_rows(omega: float, phi: float, kappa: float) -> list[list[float]]:
+    """R = Rx(omega) Ry(phi) Rz(kappa) [rad] as nested lists of floats (the arithmetic of
+    :func:`tmmkit.frames.rotations.matrix_from_opk` without the small-array overhead)."""
+    cw, sw = math.cos(omega), math.sin(omega)
+    cp, sp = math.cos(phi), math.sin(phi)
+    ck, sk = math.cos(kappa), math.sin(kappa)
+    return [[cp * ck, -cp * sk, sp],
+            [cw * sk + sw * sp * ck, cw * ck - sw * sp * sk, -sw * cp],
+            [sw * sk - cw * sp * ck, sw * ck + cw * sp * sk, cw * cp]]
 
 
-def image_vectors(xe: np.ndarray, c: float) -> np.ndarray:
-    """(n, 3) image vectors (xi, eta, -c) of image coordinates (n, 2) [px]."""
-    return np.column_stack([xe[:, 0], xe[:, 1], np.full(len(xe), -float(c))])
+def _skew_flat(v) -> list[float]:
+    """[v]x row by row (9 floats): [v]x w = v x w."""
+    x, y, z = v
+    return [0.0, -z, y, z, 0.0, -x, -y, x, 0.0]
 
 
-def _axes(angles: np.ndarray, which: tuple[int, ...], R: np.ndarray) -> np.ndarray:
-    """Rotated axes u (rows) of the angles ``which`` of R = Rx Ry Rz: dR/dtheta v = u x R v.
+def _skew_product_flat(a, b) -> list[float]:
+    """[a]x [b]x = b a' - (a . b) I row by row (9 floats)."""
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    d = a0 * b0 + a1 * b1 + a2 * b2
+    return [b0 * a0 - d, b0 * a1, b0 * a2,
+            b1 * a0, b1 * a1 - d, b1 * a2,
+            b2 * a0, b2 * a1, b2 * a2 - d]
+
+
+_UNIT = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+
+
+def _axes(angles: list[float], which: tuple[int, ...], R: list[list[float]]) -> list[tuple]:
+    """Rotated axes u of the angles ``which`` of R = Rx Ry Rz: dR/dtheta = [u]x R.
 
     omega: e_x; phi: Rx(omega) e_y; kappa: R e_z. For the symmetric R1 (two of the three angles,
     the third zero) the same holds with the missing rotation the identity.
@@ -119,16 +148,30 @@ def _axes(angles: np.ndarray, which: tuple[int, ...], R: np.ndarray) -> np.ndarr
         if a == 0:
             rows.append((1.0, 0.0, 0.0))
         elif a == 1:
-            rows.append((0.0, np.cos(om), np.sin(om)))
+            rows.append((0.0, math.cos(om), math.sin(om)))
         else:
-            rows.append(tuple(R[:, 2]))
-    return np.array(rows)
+            rows.append((R[0][2], R[1][2], R[2][2]))
+    return rows
+
+
+def image_vectors(xe: np.ndarray, c: float) -> np.ndarray:
+    """(n, 3) image vectors (xi, eta, -c) of image coordinates (n, 2) [px]."""
+    v = np.empty((len(xe), 3))
+    v[:, :2] = xe[:, :2]
+    v[:, 2] = -float(c)
+    return v
 
 
 class CoplanarityModel:
     """Conditions and Jacobians of the coplanarity model for the blocked Gauss-Helmert adjustment.
 
     Observations l (r, 4) = (xi1, eta1, xi2, eta2) [px]; ``c`` the principal distance [px].
+
+    The condition and its 5 derivatives by the unknowns are bilinear forms of the image vectors,
+    g = v1' E0 v2 and dg/dx_k = v1' E_k v2 (E0 = R1' [b]x R2; dR/dtheta = [u]x R with u the
+    rotated axis of theta: e_x, Rx e_y, R e_z for Rx Ry Rz), and dg/dl = ((E0 v2)_xy, (E0' v1)_xy).
+    All of them follow from one matrix product of the rows (v1 (x) v2, v1, v2) of every tie point
+    with the stacked E_k.
     """
 
     def __init__(self, param: Parametrisation, c: float):
@@ -136,13 +179,7 @@ class CoplanarityModel:
         self.c = float(c)
         self._key: tuple | None = None
         self._AB: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-
-    def _rays(self, l: np.ndarray):
-        v1 = np.empty((len(l), 3))
-        v2 = np.empty((len(l), 3))
-        v1[:, :2], v2[:, :2] = l[:, :2], l[:, 2:]
-        v1[:, 2] = v2[:, 2] = -self.c
-        return v1, v2
+        self._rows: np.ndarray | None = None
 
     def conditions(self, x: np.ndarray, l: np.ndarray) -> np.ndarray:
         """g (r,) at x; the Jacobians at the same (x, l) are computed on the way and cached."""
@@ -159,31 +196,48 @@ class CoplanarityModel:
             self._key, self._AB = key, self._evaluate(x, l)
         return self._AB
 
-    def _evaluate(self, x: np.ndarray, l: np.ndarray):
-        """g, A, B. The angle columns use dR/dtheta v = u x (R v), u the rotated axis of theta
-        (e_x, Rx e_y, R e_z for Rx Ry Rz), so dg/dtheta2 = u . (p2 x (p1 x b)) and
-        dg/dtheta1 = u . (p1 x (b x p2))."""
-        R1, b, db, R2 = self.param.geometry(x)
-        v1, v2 = self._rays(l)
-        Kb = skew(b)
-        sym = not len(db)
-        p1 = v1 @ R1.T if sym else v1
-        p2 = v2 @ R2.T
-        bxp2 = p2 @ Kb.T  # b x p2
-        p1xb = p1 @ Kb  # p1 x b
-        g = np.einsum("ij,ij->i", p1, bxp2)
-        n = len(l)
-        B = np.empty((n, 4))
-        B[:, :2] = bxp2 @ R1[:, :2]
-        B[:, 2:] = p1xb @ R2[:, :2]
-        A = np.empty((n, 5))
-        if sym:
-            j, k = self.param.free_axes
-            A[:, :2] = cross(p1, bxp2) @ _axes(x[:2], (j, k), R1).T
+    def forms(self, x: np.ndarray) -> np.ndarray:
+        """(6, 3, 3): E0 of the condition and E1..E5 of its derivatives by the unknowns x.
+
+        Asymmetric: dg/db_j = v1' [e_j]x R2 v2, dg/dtheta2 = v1' [b]x [u]x R2 v2; symmetric:
+        dg/dtheta1 = -v1' R1' [u1]x [b]x R2 v2 and dg/dtheta2 = v1' R1' [b]x [u]x R2 v2.
+        """
+        p = self.param
+        xs = np.asarray(x, dtype=float).tolist()
+        R2 = opk_rows(*xs[2:])
+        b = p._base(xs)
+        F = [_skew_flat(b)]  # E_k = R1' F_k R2
+        if p.model == "asymmetric":
+            F += [_skew_flat(_UNIT[a]) for a in p.free_axes]
         else:
-            A[:, :2] = cross(p2, p1) @ db.T
-        A[:, 2:] = cross(p2, p1xb) @ _axes(x[2:], (0, 1, 2), R2).T
-        return g, A, B
+            a1 = p._angles1(xs)
+            R1 = opk_rows(*a1)
+            F += [[-t for t in _skew_product_flat(u, b)] for u in _axes(a1, p.free_axes, R1)]
+        F += [_skew_product_flat(b, u) for u in _axes(xs[2:], (0, 1, 2), R2)]
+        E = np.array(F).reshape(6, 3, 3) @ np.array(R2)
+        return E if p.model == "asymmetric" else np.array(R1).T @ E
+
+    def _point_rows(self, l: np.ndarray) -> np.ndarray:
+        """(r, 15) rows (v1 (x) v2 (9), v1 (3), v2 (3)) of the tie points (a reused buffer)."""
+        n = len(l)
+        W = self._rows
+        if W is None or len(W) != n:
+            W = self._rows = np.empty((n, 15))
+            W[:, 11] = W[:, 14] = -self.c
+        W[:, 9:11] = l[:, :2]
+        W[:, 12:14] = l[:, 2:]
+        np.multiply(W[:, 9:12, None], W[:, None, 12:15], out=W.reshape(n, 5, 3)[:, :3])
+        return W
+
+    def _evaluate(self, x: np.ndarray, l: np.ndarray):
+        """g, A, B from one product of the point rows with the stacked forms (class docstring)."""
+        E = self.forms(x)
+        C = np.zeros((15, 10))
+        C[:9, :6] = E.reshape(6, 9).T
+        C[12:, 6:8] = E[0, :2].T
+        C[9:12, 8:] = E[0, :, :2]
+        out = self._point_rows(l) @ C
+        return out[:, 0], out[:, 1:6], out[:, 6:]
 
     def point_residuals(self, x: np.ndarray, l: np.ndarray) -> np.ndarray:
         """|g| / |dg/dl| [px]: the length of the least-squares correction of each tie point."""

@@ -19,6 +19,7 @@ says which (``base_parametrisation``).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -27,7 +28,7 @@ from tmmkit.adjustment import gauss_helmert
 from tmmkit.errors import InputError, NumericalError, SingularMatrixError
 from tmmkit.frames.rotations import opk_from_matrix, rot_x, rot_y, rot_z, rotation_angle
 from tmmkit.photo.approx import eight_point, essential_candidates
-from tmmkit.photo.collinearity import intersect_two_rays
+from tmmkit.photo.collinearity import ray_parameters
 from tmmkit.photo.coplanarity import AXES, CoplanarityModel, Parametrisation, image_vectors
 
 OUT_KEYS = ("bx", "by", "bz", "omega", "phi", "kappa")
@@ -131,11 +132,22 @@ def params_from_relative(param: Parametrisation, R: np.ndarray, b: np.ndarray) -
 
 def _values(param: Parametrisation, x: np.ndarray) -> np.ndarray:
     """(b_free1, b_free2, omega, phi, kappa [rad]) of the common convention at x."""
-    R, b = param.relative(x)
-    k = param.fixed_axis
-    bs = b * (param.b_fixed / b[k])
+    return _values_of(param, *param.relative(x))
+
+
+def _values_of(param: Parametrisation, R: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(b_free1, b_free2, omega, phi, kappa [rad]) of the relative orientation (R, b)."""
+    bl = b.tolist()
+    f = param.b_fixed / bl[param.fixed_axis]
     j, m = param.free_axes
-    return np.array([bs[j], bs[m], *opk_from_matrix(R)])
+    return np.array([bl[j] * f, bl[m] * f, *_opk(R)])
+
+
+def _opk(R: np.ndarray) -> tuple[float, float, float]:
+    """(omega, phi, kappa) [rad] of a rotation matrix built by this module (the formulas of
+    :func:`tmmkit.frames.rotations.opk_from_matrix`, without its validation, on plain floats)."""
+    (r00, r01, r02), (_, _, r12), (_, _, r22) = R.tolist()
+    return math.atan2(-r12, r22), math.asin(min(max(r02, -1.0), 1.0)), math.atan2(-r01, r00)
 
 
 def _values_jacobian(param: Parametrisation, x: np.ndarray) -> np.ndarray:
@@ -161,21 +173,24 @@ def check_tiepoints(xe1: np.ndarray, xe2: np.ndarray, sigmas) -> tuple[np.ndarra
     n = len(xe1)
     if n < 5:
         raise InputError(f"relative orientation needs at least 5 tie points, got {n}")
-    if not (np.all(np.isfinite(xe1)) and np.all(np.isfinite(xe2))):
+    l = np.concatenate((xe1, xe2), axis=1)
+    if not np.isfinite(l).all():
         raise InputError("tie points: non-finite coordinates")
-    for xe, k in ((xe1, 1), (xe2, 2)):
-        d = xe - xe.mean(axis=0)
-        cxx, cyy, cxy = np.mean(d[:, 0] ** 2), np.mean(d[:, 1] ** 2), np.mean(d[:, 0] * d[:, 1])
+    d = l - l.mean(axis=0)
+    cov = ((d.T @ d) / n).tolist()  # the 2 x 2 covariances of both frames on the diagonal
+    for k in (1, 2):
+        i = 2 * (k - 1)
+        cxx, cyy, cxy = cov[i][i], cov[i + 1][i + 1], cov[i][i + 1]
         # smallest and largest variance along a direction (eigenvalues of the 2 x 2 covariance)
-        half, disc = 0.5 * (cxx + cyy), np.hypot(0.5 * (cxx - cyy), cxy)
+        half, disc = 0.5 * (cxx + cyy), math.hypot(0.5 * (cxx - cyy), cxy)
         lo, hi = half - disc, half + disc
         if lo <= 1e-18 * max(hi, 1e-300) or lo < 1e-12:
             raise InputError(f"all tie points are collinear in frame {k}: the relative orientation "
                              "is not determined")
     sig = np.ones((n, 4)) if sigmas is None else np.broadcast_to(np.asarray(sigmas, float), (n, 4))
-    if not np.all(sig > 0):
+    if not (sig > 0).all():
         raise InputError("tie point sigmas must be positive")
-    return np.column_stack([xe1, xe2]), np.array(sig, dtype=float)
+    return l, np.array(sig, dtype=float)
 
 
 def adjust(
@@ -199,34 +214,40 @@ def adjust(
             "critical configuration or the base may have no component along the fixed axis"
         ) from None
     x = gh.params
-    R = param.relative(x)[0]
-    vals = _values(param, x)
-    J = _values_jacobian(param, x)
-    sigma0 = gh.sigma0 if np.isfinite(gh.sigma0) else 1.0
-    Cv = sigma0**2 * (J @ gh.cofactor @ J.T)
-    conv = np.diag(np.r_[1.0, 1.0, np.degrees(1.0), np.degrees(1.0), np.degrees(1.0)])
-    Cv = conv @ Cv @ conv
+    R, b_rel = param.relative(x)
+    vals = _values_of(param, R, b_rel).tolist()
+    sigma0 = gh.sigma0 if math.isfinite(gh.sigma0) else 1.0
+    if param.model == "asymmetric":  # the unknowns are the values: J = I
+        Cv = sigma0**2 * gh.cofactor
+    else:
+        J = _values_jacobian(param, x)
+        Cv = sigma0**2 * (J @ gh.cofactor @ J.T)
+    Cv = _TO_DEG[:, None] * Cv * _TO_DEG  # angles in degrees
     k = param.fixed_axis
     free = [f"b{AXES[i]}" for i in param.free_axes] + ["omega", "phi", "kappa"]
     values = {f"b{AXES[k]}": float(param.b_fixed)}
-    for name, v in zip(free, vals, strict=True):
-        values[name] = float(np.degrees(v)) if name in ("omega", "phi", "kappa") else float(v)
+    for i, (name, v) in enumerate(zip(free, vals, strict=True)):
+        values[name] = math.degrees(v) if i >= 2 else v
     sd = np.sqrt(np.diag(Cv))
     sigma = {f"b{AXES[k]}": 0.0, **dict(zip(free, sd.tolist(), strict=True))}
     b_out = np.array([values["bx"], values["by"], values["bz"]])
-    X, lam1, lam2, _ = intersect_two_rays(b_out, image_vectors(l[:, :2], c),
-                                          image_vectors(l[:, 2:], c) @ R.T)
+    lam1, lam2, X = ray_parameters(b_out, image_vectors(l[:, :2], c),
+                                   image_vectors(l[:, 2:], c) @ R.T, points=True)
     vres = gh.residuals
     w_mean = np.mean(1.0 / sig**2)
     return RelativeOrientation(
         param=param, params=x, cofactor=gh.cofactor, sigma0=float(sigma0),
-        sigma0_px=float(sigma0 / np.sqrt(w_mean)), R=R, b=b_out,
+        sigma0_px=float(sigma0 / math.sqrt(w_mean)), R=R, b=b_out,
         values={key: values[key] for key in OUT_KEYS}, sigma={key: sigma[key] for key in OUT_KEYS},
         correlation=Cv / np.outer(sd, sd), free_keys=free, covariance_values=Cv,
-        residuals=vres, point_residuals=np.linalg.norm(vres, axis=1),
+        residuals=vres, point_residuals=np.sqrt(np.einsum("ij,ij->i", vres, vres)),
         model_points=X, in_front=(lam1 > 0) & (lam2 > 0), redundancy=gh.redundancy,
         iterations=gh.iterations, converged=gh.converged, sigmas=sig,
     )
+
+
+_TO_DEG = np.array([1.0, 1.0, np.degrees(1.0), np.degrees(1.0), np.degrees(1.0)])
+"""Scale of the free values (base components, angles) from radians to degrees."""
 
 
 def parametrisation_for(
@@ -332,10 +353,15 @@ def zero_rotation_starts() -> list[tuple[np.ndarray, np.ndarray]]:
 
 def best_in_front(cands, v1: np.ndarray, v2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The (R, +-b) of the candidates with most tie points in front of both cameras."""
+    m = len(cands)
+    Rt = np.concatenate([R.T for R, _ in cands], axis=1)  # (3, 3 m)
+    d2 = (v2 @ Rt).reshape(len(v2), m, 3)  # the rays of frame 2 under each candidate
+    l1, l2 = ray_parameters(np.array([b for _, b in cands]), v1[:, None, :], d2)
+    front = np.sum((l1 > 0) & (l2 > 0), axis=0).tolist()
+    behind = np.sum((l1 < 0) & (l2 < 0), axis=0).tolist()
     best, score = cands[0], -1
-    for R, b in cands:
-        _, l1, l2, _ = intersect_two_rays(b, v1, v2 @ R.T)
-        for sb, k in ((b, np.sum((l1 > 0) & (l2 > 0))), (-b, np.sum((l1 < 0) & (l2 < 0)))):
+    for (R, b), kf, kb in zip(cands, front, behind, strict=True):
+        for sb, k in ((b, kf), (-b, kb)):
             if k > score:
                 best, score = (R, sb), int(k)
     return best
@@ -368,14 +394,18 @@ def select_solution(sols: list[RelativeOrientation]) -> RelativeOrientation:
     statistically equivalent to the best (sigma0^2 within 1 + 3 sqrt(2/f)), the one with the
     smallest rotation (ties within ``TWIN_MIN_DEG`` decided by sigma0): on a planar facade the
     twin solution fits as well and rotates markedly more, and is rejected."""
-    front = max(np.mean(s.in_front) for s in sols)
-    good = [s for s in sols if np.mean(s.in_front) >= front - 0.05]
+    if len(sols) == 1:
+        return sols[0]
+    fronts = [float(np.mean(s.in_front)) for s in sols]
+    front = max(fronts)
+    good = [s for s, fr in zip(sols, fronts, strict=True) if fr >= front - 0.05]
     conv = [s for s in good if s.converged] or good
     best = min(s.sigma0 for s in conv)
     f = max(min(s.redundancy for s in conv), 1)
-    eq = [s for s in conv if s.sigma0**2 <= best**2 * (1.0 + 3.0 * np.sqrt(2.0 / f))]
-    least = min(rotation_angle(s.R) for s in eq)
-    near = [s for s in eq if rotation_angle(s.R) <= least + np.radians(TWIN_MIN_DEG)]
+    eq = [s for s in conv if s.sigma0**2 <= best**2 * (1.0 + 3.0 * math.sqrt(2.0 / f))]
+    angles = [rotation_angle(s.R) for s in eq]
+    least = min(angles)
+    near = [s for s, a in zip(eq, angles, strict=True) if a <= least + math.radians(TWIN_MIN_DEG)]
     return min(near, key=lambda s: s.sigma0)
 
 
