@@ -15,16 +15,9 @@ import numpy as np
 from tmmkit import data
 from tmmkit.errors import TmmkitError
 from tmmkit.fusion.config import make_config
+from tmmkit.fusion.evaluate import DELTA2D_STATS
 from tmmkit.fusion.pipeline import run_fusion
 
-COLS = (
-    "delta2d_mean",
-    "delta2d_std",
-    "delta2d_rmse",
-    "delta2d_median",
-    "delta2d_p95",
-    "delta2d_max",
-)
 GRID = [(m, f) for m in ("cv", "ctrv", "act", "ctra") for f in ("ekf", "ukf")] + [
     ("ctra", "srukf"),
     ("ctra", "aukf"),
@@ -66,7 +59,7 @@ def main() -> None:
             "model": model,
             "filter": filt,
             "seconds": secs,
-            **{f"{s}_{k}": m[s][k] for s in ("filtered", "smoothed") if s in m for k in COLS},
+            **{f"{s}_{k}": m[s][k] for s in ("filtered", "smoothed") if s in m for k in DELTA2D_STATS},
         }
         rows.append(row)
         print(
@@ -106,7 +99,7 @@ def main() -> None:
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, mt in fixes.items():
-        lines.append(f"| {name} | - | - | " + " | ".join(f"{mt[k]:.2f}" for k in COLS) + " | |")
+        lines.append(f"| {name} | - | - | " + " | ".join(f"{mt[k]:.2f}" for k in DELTA2D_STATS) + " | |")
     for r in rows:
         if "error" in r:
             lines.append(f"| - | {r['model']} | {r['filter']} | failed: {r['error']} |")
@@ -116,7 +109,7 @@ def main() -> None:
                 continue
             lines.append(
                 f"| {s} | {r['model']} | {r['filter']} | "
-                + " | ".join(f"{r[f'{s}_{k}']:.2f}" for k in COLS)
+                + " | ".join(f"{r[f'{s}_{k}']:.2f}" for k in DELTA2D_STATS)
                 + f" | {r['seconds']:.1f} |"
             )
     lines += [

@@ -8,6 +8,7 @@ from rich.table import Table
 
 from tmmkit.errors import InputError
 from tmmkit.fusion.config import FILTERS, MODELS, FusionConfig, load_config, make_config
+from tmmkit.fusion.evaluate import DELTA2D_STATS
 from tmmkit.report import console as make_console
 
 FLAG_KEYS = (
@@ -242,23 +243,15 @@ def compare_cmd(config_file, models, filters, **flags):
     for key in ("gnss", "gnss_robust"):
         if key in first:
             mt = first[key]
-            table.add_row("-", "-", key, *(f"{mt[k]:.2f}" for k in _COLS))
+            table.add_row("-", "-", key, *(f"{mt[k]:.2f}" for k in DELTA2D_STATS))
     for m, f, run in rows:
         for key in ("filtered", "smoothed"):
             if key in run.evaluation.metrics:
                 mt = run.evaluation.metrics[key]
-                table.add_row(m, f, key, *(f"{mt[k]:.2f}" for k in _COLS))
+                table.add_row(m, f, key, *(f"{mt[k]:.2f}" for k in DELTA2D_STATS))
     console.print(table)
 
 
-_COLS = (
-    "delta2d_mean",
-    "delta2d_std",
-    "delta2d_rmse",
-    "delta2d_median",
-    "delta2d_p95",
-    "delta2d_max",
-)
 
 
 @click.group(

@@ -24,15 +24,16 @@ import numpy as np
 from tmmkit.errors import InputError
 from tmmkit.io.trajectory import Trajectory
 
-METRIC_NAMES = (
+DELTA2D_STATS = (
     "delta2d_mean",
     "delta2d_std",
     "delta2d_rmse",
     "delta2d_median",
     "delta2d_p95",
     "delta2d_max",
-    "n_epochs",
 )
+"""The 2D error statistics of every solution (thesis Tab 17-19: mean and std, and more)."""
+METRIC_NAMES = (*DELTA2D_STATS, "n_epochs")
 
 
 @dataclass
