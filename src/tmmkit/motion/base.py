@@ -173,6 +173,21 @@ class MotionModel:
         raise NotImplementedError
 
 
+def planar_jacobian(x: np.ndarray, dt, columns: dict[int, np.ndarray]) -> np.ndarray:
+    """Jacobian (..., n, n) of a model whose position moves by a complex displacement
+    x+ + i y+ = x + i y + D(state): identity, plus rows 0 and 1 from ``columns``, the complex
+    derivatives dD/dx_j by state index j (real part -> row x, imaginary part -> row y). The
+    caller adds the model's other off-diagonal entries (e.g. d theta+/d omega = T)."""
+    n = x.shape[-1]
+    lead = np.broadcast_shapes(x.shape[:-1], np.shape(dt))
+    J = np.zeros((*lead, n, n))
+    J[..., range(n), range(n)] = 1.0
+    for j, dD in columns.items():
+        J[..., 0, j] = dD.real
+        J[..., 1, j] = dD.imag
+    return J
+
+
 def _output(x: np.ndarray, dt) -> np.ndarray:
     """A fresh copy of x, broadcast against an array of time steps if needed."""
     if np.ndim(dt) == 0:

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tmmkit.motion.base import MotionModel, _output
+from tmmkit.motion.base import MotionModel, _output, planar_jacobian
 from tmmkit.motion.special import phase_integrals, sinc_j0, sinc_j01, sinc_j1
 
 
@@ -62,17 +62,7 @@ class CTRA(MotionModel):
         d_v = rot * dt * e0
         d_a = rot * dt2 * e1
         d_w = rot * 1j * dt * (v * dt * e1 + a * dt2 * e2)
-        lead = np.broadcast_shapes(x.shape[:-1], np.shape(dt))
-        J = np.zeros((*lead, 6, 6))
-        J[..., [0, 1, 2, 3, 4, 5], [0, 1, 2, 3, 4, 5]] = 1.0
-        J[..., 0, 2] = -d.imag
-        J[..., 1, 2] = d.real
-        J[..., 0, 3] = d_v.real
-        J[..., 1, 3] = d_v.imag
-        J[..., 0, 4] = d_a.real
-        J[..., 1, 4] = d_a.imag
-        J[..., 0, 5] = d_w.real
-        J[..., 1, 5] = d_w.imag
+        J = planar_jacobian(x, dt, {2: 1j * d, 3: d_v, 4: d_a, 5: d_w})
         J[..., 2, 5] = dt
         J[..., 3, 4] = dt
         return J

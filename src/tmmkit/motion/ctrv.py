@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tmmkit.motion.base import MotionModel, _output
+from tmmkit.motion.base import MotionModel, _output, planar_jacobian
 from tmmkit.motion.special import phase_integrals, sinc_j0
 
 
@@ -49,15 +49,7 @@ class CTRV(MotionModel):
         d = rot * (v * dt) * e0
         d_v = rot * dt * e0
         d_w = rot * (1j * v * dt * dt) * e1
-        lead = np.broadcast_shapes(x.shape[:-1], np.shape(dt))
-        J = np.zeros((*lead, 5, 5))
-        J[..., [0, 1, 2, 3, 4], [0, 1, 2, 3, 4]] = 1.0
-        J[..., 0, 2] = -d.imag
-        J[..., 1, 2] = d.real
-        J[..., 0, 3] = d_v.real
-        J[..., 1, 3] = d_v.imag
-        J[..., 0, 4] = d_w.real
-        J[..., 1, 4] = d_w.imag
+        J = planar_jacobian(x, dt, {2: 1j * d, 3: d_v, 4: d_w})
         J[..., 2, 4] = dt
         return J
 
