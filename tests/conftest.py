@@ -20,5 +20,8 @@ def shared_data_dir() -> Path:
 def shared_data() -> Path:
     d = shared_data_dir()
     if not d.is_dir():
-        pytest.fail(f"shared data not found at {d}; set TMMKIT_SHARED_DATA")
+        pytest.skip(
+            f"needs the project's shared data: not found at {d} "
+            "(set TMMKIT_SHARED_DATA to the shared/data folder)"
+        )
     return d

@@ -19,3 +19,8 @@ class NumericalError(TmmkitError, ArithmeticError):
 
 class SingularMatrixError(NumericalError):
     """A normal (or covariance) matrix is singular or too ill-conditioned to invert."""
+
+
+class RankDeficientError(InputError, SingularMatrixError):
+    """The design itself does not determine the unknowns (a datum defect, a repeated column):
+    bad input (exit 2), and a singular normal matrix for code that catches numerical errors."""

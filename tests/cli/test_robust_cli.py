@@ -85,14 +85,14 @@ def test_regression_csv_adds_intercept_and_picks_response(capsys, tmp_path):
         ("a,b,y\n1,2,3\n4,nan,6\n7,8,9\n", "line 3, column 'b': 'nan' is not finite"),
         ("a,b,y\n1,2,3\n4,5\n", "line 3: 2 values, expected 3"),
         ("a,y\n1,3\n", "fewer observations (1) than unknowns (2)"),
-        ("a,b,y\n1,2,3\n2,4,5\n3,6,7\n4,8,9\n", "singular"),
+        ("a,b,y\n1,2,3\n2,4,5\n3,6,7\n4,8,9\n", "rank-deficient (rank 2 < 3 unknowns"),
     ],
 )
 def test_bad_csv_gets_one_line_error(capsys, tmp_path, content, expected):
     f = tmp_path / "bad.csv"
     f.write_text(content)
     code, out, err = run(capsys, "robust", "fit", f, "--method", "ls")
-    assert code != 0
+    assert code == 2
     assert expected in err
     assert len(err.strip().splitlines()) == 1
     assert "Traceback" not in err + out

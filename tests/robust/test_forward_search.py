@@ -131,17 +131,14 @@ def test_lts_start_and_bad_input(shared_data):
         forward_search(B, y)
 
 
-def test_speed_medium():
-    import time
-
+def test_medium_n_outliers():
+    # timing is measured in benchmarks/bench_forward_search.py, not here
     rng = np.random.default_rng(1)
     N = 2000
     A = np.column_stack([np.ones(N), rng.normal(size=(N, 4))])
     y = A @ [1.0, 2.0, -1.0, 0.5, 3.0] + rng.normal(size=N)
     y[:100] += 8
-    t = time.perf_counter()
     r = forward_search(A, y)
-    assert time.perf_counter() - t < 10
     assert r.outliers[:100].all()
     assert r.outliers[100:].mean() < 0.01
 

@@ -132,18 +132,14 @@ def test_reweighting_monte_carlo():
         assert set(np.unique(r.weights)) <= {0.0, 1.0}
 
 
-def test_lts_large_n_is_fast_and_correct():
-    import time
-
+def test_lts_large_n_is_correct():
+    # timing is measured in benchmarks/bench_lts.py, not here
     rng = np.random.default_rng(2)
     m = 100_000
     A = np.column_stack([np.ones(m), rng.normal(size=(m, 4))])
     beta = np.array([1.0, 2.0, -1.0, 0.5, 3.0])
     y = A @ beta + rng.normal(size=m)
     y[: m // 5] += rng.uniform(10, 30, m // 5)
-    t = time.perf_counter()
     r = lts(A, y)
-    elapsed = time.perf_counter() - t
-    assert elapsed < 20.0
     assert np.allclose(r.params, beta, atol=0.03)
     assert r.outliers[: m // 5].mean() > 0.99

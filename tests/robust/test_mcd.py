@@ -124,3 +124,18 @@ def test_errors():
     X[15:, 1] += np.random.default_rng(1).normal(size=5) * 10
     with pytest.raises(SingularMatrixError, match="exact fit"):
         mcd(X)
+
+
+def test_tied_optima_do_not_depend_on_the_row_order():
+    # the levelling network's design: 0/+-1 rows, several 7-of-9 subsets with the same
+    # smallest determinant; the mixture of the tied optima is invariant under row permutations
+    from tmmkit.data import levelling_network
+
+    A, _ = levelling_network()
+    base = mcd(A)
+    assert base.n_optima >= 3
+    for seed in range(5):
+        perm = np.random.default_rng(seed).permutation(A.shape[0])
+        r = mcd(A[perm])
+        np.testing.assert_allclose(r.distances, base.distances[perm], rtol=1e-12)
+        np.testing.assert_allclose(r.covariance, base.covariance, rtol=1e-12, atol=1e-15)

@@ -19,7 +19,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from tmmkit.adjustment.reliability import delta0, mdb, w_test_critical
-from tmmkit.errors import InputError, SingularMatrixError
+from tmmkit.errors import InputError, RankDeficientError, SingularMatrixError
 
 RCOND_LIMIT = 1e-12
 """Reciprocal condition number below which a normal matrix is called singular."""
@@ -50,6 +50,29 @@ def check_design(
             f"non-finite value (NaN or inf) in observation {int(np.flatnonzero(bad)[0])} (0-based)"
         )
     return A, y
+
+
+RESIDUAL_RTOL = 1e-11
+"""A residual below RESIDUAL_RTOL (|y_i| + |a_i||x|) is rounding noise (an exact fit)."""
+
+
+def check_rank(A: np.ndarray, weights: np.ndarray | None = None, name: str = "design") -> None:
+    """Raise :class:`RankDeficientError` when the rows of A with non-zero weight do not determine
+    every unknown (rank by SVD of the column-scaled matrix, relative tolerance RCOND_LIMIT)."""
+    rows = A if weights is None else A[np.asarray(weights) > 0]
+    n = A.shape[1]
+    d = np.sqrt(np.mean(rows * rows, axis=0)) if rows.size else np.zeros(n)
+    if not np.all(d > 0):
+        k = int(np.flatnonzero(~(d > 0))[0])
+        raise RankDeficientError(f"{name} matrix: column {k} is all zero (unknown {k} is not "
+                                 "determined)")
+    sv = np.linalg.svd(rows / d, compute_uv=False)
+    rank = int(np.sum(sv > np.sqrt(RCOND_LIMIT) * sv[0]))
+    if rank < n:
+        raise RankDeficientError(
+            f"{name} matrix is rank-deficient (rank {rank} < {n} unknowns: a datum defect or "
+            "linearly dependent columns)"
+        )
 
 
 def solve_normal(
@@ -217,7 +240,12 @@ def least_squares(
     Ap = A * p[:, None]
     x, Qxx = solve_normal(Ap.T @ A, Ap.T @ y, inverse=True)
     v = y - A @ x
+    # an exact fit: every residual at rounding level, |v_i| <= RESIDUAL_RTOL (|y_i| + |a_i||x|);
+    # its "residuals" are rounding noise, never outliers: sigma0 = 0 and w = 0
+    exact = bool(np.all((np.abs(v) <= RESIDUAL_RTOL * (np.abs(y) + np.abs(A) @ np.abs(x)))[used]))
     sigma0 = float(np.sqrt((p * v * v).sum() / f)) if f > 0 else float("nan")
+    if exact and f > 0:
+        sigma0 = 0.0
     h = np.einsum("ij,jk,ik->i", A, Qxx, A)  # diag(A Qxx A')
     r = np.where(used, 1.0 - h * p, 0.0)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -225,7 +253,9 @@ def least_squares(
     s0 = sigma0 if sigma0_apriori is None else float(sigma0_apriori)
     with np.errstate(divide="ignore", invalid="ignore"):
         w = np.where(
-            used & (qvv > 1e-14 / np.where(used, p, 1.0)), v / (s0 * np.sqrt(np.abs(qvv))), 0.0
+            used & (qvv > 1e-14 / np.where(used, p, 1.0)) & (s0 > 0),
+            v / (s0 * np.sqrt(np.abs(qvv))),
+            0.0,
         )
     if sigma0_apriori is None:
         crit = w_test_critical(alpha, f) if f >= 2 else float("inf")

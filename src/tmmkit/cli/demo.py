@@ -19,7 +19,7 @@ from rich.table import Table
 from tmmkit import data
 from tmmkit.io.tables import read_table
 from tmmkit.report import console as make_console
-from tmmkit.report.robust_tables import print_comparison
+from tmmkit.report.robust_tables import LEVELLING_ROWS, levelling_flags, print_comparison
 from tmmkit.robust import METHODS, fit, method_function
 
 DEMO_SEED = 1
@@ -32,7 +32,7 @@ def _fit(A, y, method):
 
 
 def levelling_table(console: Console) -> None:
-    A, cases = data.levelling_network()
+    _, cases = data.levelling_network()
     table = Table(
         title="Levelling network (thesis appendix 2): observations flagged by each method (1-based)",
         title_justify="left",
@@ -41,13 +41,10 @@ def levelling_table(console: Console) -> None:
     for name in cases:
         table.add_column(name.replace("_", " "), justify="center")
     with Progress(console=console, transient=True) as progress:
-        task = progress.add_task("levelling network", total=len(METHODS) * len(cases))
-        for m in METHODS:
-            cells = []
-            for y in cases.values():
-                cells.append(" ".join(str(i + 1) for i in _fit(A, y, m).outlier_indices) or "-")
-                progress.advance(task)
-            table.add_row(m, *cells)
+        task = progress.add_task("levelling network", total=len(LEVELLING_ROWS) * len(cases))
+        flags = levelling_flags(lambda: progress.advance(task))
+    for label, row in flags.items():
+        table.add_row(label, *(" ".join(str(i + 1) for i in row[c]) or "-" for c in cases))
     console.print(table)
     console.print(
         "planted: - | 1 | 1 6 | 1 6 8 | 3 6 (swapped); redundancy f = 5, so it is a hard case.\n"

@@ -14,6 +14,7 @@ from tmmkit.io.atomic import atomic_path, write_json
 from tmmkit.io.tables import read_table
 from tmmkit.report.robust_tables import print_comparison, print_result
 from tmmkit.robust import METHODS, RobustResult, method_function
+from tmmkit.robust import fit as robust_fit
 
 
 @dataclass
@@ -125,8 +126,9 @@ def method_options(method: str, given: dict[str, Any]) -> dict[str, Any]:
 
 
 def run_method(problem: Problem, method: str, options: dict[str, Any]) -> RobustResult:
-    func = method_function(method)
-    return func(problem.A, problem.y, weights=problem.weights, **method_options(method, options))
+    # through robust.fit: a rank-deficient design is refused there as bad input
+    opts = method_options(method, options)
+    return robust_fit(problem.A, problem.y, method, weights=problem.weights, **opts)
 
 
 def collect_options(

@@ -2,12 +2,21 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from rich.console import Console
 from rich.table import Table
 
 from tmmkit.report import console
+from tmmkit.robust import METHODS, fit
 from tmmkit.robust.result import RobustResult
+
+LEVELLING_ROWS: tuple[tuple[str, str, dict], ...] = (
+    *((m, m, {}) for m in METHODS),
+    ('mallows, variant="thesis"', "mallows", {"variant": "thesis"}),
+)
+"""Rows of the levelling table: (label, method, options); every method at its defaults."""
 
 MAX_ROWS = 40
 """Per-observation tables longer than this show only the outliers and the largest residuals."""
@@ -122,3 +131,34 @@ def print_comparison(
 def _short(idx: np.ndarray, limit: int = 12) -> str:
     s = " ".join(str(i) for i in idx[:limit])
     return s + (" ..." if idx.size > limit else "") if idx.size else "-"
+
+
+def levelling_flags(progress: Callable[[], None] | None = None) -> dict[str, dict[str, list[int]]]:
+    """Observations (0-based) that each method flags in each case of the thesis's levelling
+    network (appendix 2), every method at its default settings: {row label: {case: flags}}.
+
+    The one source of the demo's table and of the table in docs/robust.md."""
+    from tmmkit.data import levelling_network
+
+    A, cases = levelling_network()
+    table: dict[str, dict[str, list[int]]] = {}
+    for label, method, options in LEVELLING_ROWS:
+        table[label] = {}
+        for case, y in cases.items():
+            table[label][case] = fit(A, y, method, **options).outlier_indices.tolist()
+            if progress is not None:
+                progress()
+    return table
+
+
+def levelling_markdown(flags: dict[str, dict[str, list[int]]]) -> str:
+    """The levelling table as Markdown, observations 1-based ("-" for none)."""
+    cases = list(next(iter(flags.values())))
+    lines = [
+        "| method | " + " | ".join(c.replace("_", " ") for c in cases) + " |",
+        "|---|" + "---|" * len(cases),
+    ]
+    for label, row in flags.items():
+        cells = [" ".join(str(i + 1) for i in row[c]) or "-" for c in cases]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"

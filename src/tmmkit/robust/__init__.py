@@ -53,8 +53,16 @@ def fit(
     weights: np.ndarray | None = None,
     **options: Any,
 ) -> RobustResult:
-    """Fit y = A x robustly with ``method``; ``options`` are the method's own keyword arguments."""
-    return method_function(method)(A, y, weights=weights, **options)
+    """Fit y = A x robustly with ``method``; ``options`` are the method's own keyword arguments.
+
+    A design whose rows (with non-zero weight) do not determine the unknowns raises
+    :class:`~tmmkit.errors.RankDeficientError` (bad input) before any estimation."""
+    from tmmkit.adjustment.gauss_markov import check_design, check_rank
+
+    function = method_function(method)
+    A_, _ = check_design(A, y)
+    check_rank(A_, weights)
+    return function(A, y, weights=weights, **options)
 
 
 from tmmkit.robust.estimator import RobustRegressor  # noqa: E402 (needs fit above)

@@ -10,8 +10,16 @@ Algorithm (vectorised over the starts):
   2. two concentration steps (C-steps: keep the h points of smallest Mahalanobis distance, refit;
      the determinant never increases) on every start;
   3. the ``n_best`` lowest determinants iterated by C-steps to convergence; the best one wins.
-  For p = 1 the exact univariate MCD (best contiguous window of the sorted data) is used.
+  For p = 1 the exact univariate MCD (best contiguous window of the sorted data) is used, and
+  every h-subset is enumerated when there are at most EXHAUSTIVE_SUBSETS of them.
   (The nested partitioning of R&VD for m > 600 is not implemented: all starts use all the data.)
+
+Ties. On designed data (a levelling network's 0/+-1 rows, integer data) several h-subsets can
+reach the same smallest determinant; which one a search returns then depends on rounding (the
+BLAS, the library versions). Every subset whose log det is within TIE_LOGDET of the best found
+is an optimum, and the raw estimate is that of their equal-weight mixture: the mean of their
+means and the mean of their covariances plus the spread of their means (like the median of an
+even sample, the mean of the two middle values). With one optimum this is the usual MCD.
 
 Consistency and reweighting (Croux & Haesbroeck 1999; as sklearn's MinCovDet and robustbase's
 covMcd):
@@ -32,6 +40,8 @@ m: on hbk (m = 75, p = 3) they enlarge the raw scatter by 1.128, which keeps one
 
 from __future__ import annotations
 
+import itertools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,6 +52,13 @@ from tmmkit.errors import InputError, SingularMatrixError
 EXACT_FIT_RCOND = 1e-12
 """Smallest / largest eigenvalue ratio of a subset covariance (columns standardised) below which
 the subset is called an exact fit (points on a hyperplane)."""
+
+
+TIE_LOGDET = 1e-9
+"""Subsets whose log det exceeds the smallest by at most this much tie with it (rounding)."""
+
+EXHAUSTIVE_SUBSETS = 5_000
+"""Enumerate every h-subset (exact MCD) when C(m, h) is at most this number."""
 
 
 def _logdet(S: np.ndarray) -> np.ndarray:
@@ -65,7 +82,7 @@ class MCDResult:
     raw_covariance: np.ndarray
     """c(p, h/m) times the covariance of the best h-subset."""
     raw_support: np.ndarray
-    """Boolean mask (m,) of the best h-subset."""
+    """Boolean mask (m,) of the best h-subset (with tied optima: of the rows in any of them)."""
     support: np.ndarray
     """Boolean mask (m,) of the points kept by the reweighting."""
     distances: np.ndarray
@@ -75,6 +92,8 @@ class MCDResult:
     h: int
     raw_logdet: float
     """log det of the (uncorrected) covariance of the best h-subset: the MCD objective."""
+    n_optima: int = 1
+    """Number of tied optimal h-subsets averaged into the raw estimate (see Ties)."""
 
 
 def consistency_factor(p: int, alpha: float) -> float:
@@ -138,17 +157,36 @@ def _start_subsets(X: np.ndarray, n_starts: int, rng: np.random.Generator) -> li
     return starts
 
 
-def _univariate(x: np.ndarray, h: int) -> np.ndarray:
-    """Exact univariate MCD: the h contiguous sorted values of least variance (their indices)."""
+def _univariate(x: np.ndarray, h: int) -> tuple[np.ndarray, np.ndarray]:
+    """Exact univariate MCD candidates: the h contiguous sorted values of every window (their
+    indices, (m - h + 1, h)) and their log variances; the optimum is among them."""
     order = np.argsort(x, kind="stable")
     xs = x[order]
     c1 = np.concatenate([[0.0], np.cumsum(xs)])
     c2 = np.concatenate([[0.0], np.cumsum(xs * xs)])
     s1 = c1[h:] - c1[:-h]
     s2 = c2[h:] - c2[:-h]
-    var = s2 / h - (s1 / h) ** 2
-    j = int(np.argmin(var))
-    return np.sort(order[j : j + h])
+    var = np.maximum(s2 / h - (s1 / h) ** 2, 0.0)
+    idx = np.sort(order[np.arange(len(var))[:, None] + np.arange(h)], axis=1)
+    with np.errstate(divide="ignore"):
+        return idx, np.where(var > 0, np.log(np.where(var > 0, var, 1.0)), -np.inf)
+
+
+def _optima(idx: np.ndarray, ld: np.ndarray) -> np.ndarray:
+    """The distinct subsets (rows of idx) whose log det ties with the smallest (TIE_LOGDET)."""
+    ok = np.isfinite(ld)
+    if not ok.any():
+        return idx[:1]
+    best = ld[ok].min()
+    return np.unique(idx[ok & (ld <= best + TIE_LOGDET)], axis=0)
+
+
+def _mixture(X: np.ndarray, subsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and ML covariance of the equal-weight mixture of the subsets (rows of indices)."""
+    mu_j, S_j = _mean_cov(X[subsets])
+    mu = mu_j.mean(axis=0)
+    D = mu_j - mu
+    return mu, S_j.mean(axis=0) + D.T @ D / len(subsets)
 
 
 def mcd(
@@ -204,9 +242,12 @@ def mcd(
         raise SingularMatrixError("MCD: all the points lie on a hyperplane (singular covariance)")
     rng = np.random.default_rng(seed)
     if h == m:
-        best = np.arange(m)
+        optima = np.arange(m)[None, :]
     elif p == 1:
-        best = _univariate(Z[:, 0], h)
+        optima = _optima(*_univariate(Z[:, 0], h))
+    elif math.comb(m, h) <= EXHAUSTIVE_SUBSETS:
+        idx = np.array(list(itertools.combinations(range(m), h)))
+        optima = _optima(idx, _logdet(_mean_cov(Z[idx])[1]))
     else:
         starts = _start_subsets(Z, n_starts, rng)
         sizes = {s.size for s in starts}
@@ -220,8 +261,8 @@ def mcd(
         ld = np.concatenate(groups_ld)
         keep = np.argsort(ld, kind="stable")[: min(n_best, ld.size)]
         idx, ld, _ = _c_steps(Z, idx[keep].copy(), h, max_csteps)
-        best = idx[int(np.argmin(ld))]
-    mu_h, S_h = _mean_cov(X[best])
+        optima = _optima(idx, ld)
+    mu_h, S_h = _mixture(X, optima)
     if not np.isfinite(_logdet(S_h / np.outer(spread, spread))):
         raise SingularMatrixError(
             f"MCD exact fit: {h} or more of the {m} points lie on a hyperplane "
@@ -241,7 +282,7 @@ def mcd(
         raise SingularMatrixError("MCD: the reweighted covariance is singular")
     d2 = _sq_distances(X, mu[None], cov[None])[0]
     raw_support = np.zeros(m, dtype=bool)
-    raw_support[best] = True
+    raw_support[optima.ravel()] = True
     return MCDResult(
         location=mu,
         covariance=cov,
@@ -252,5 +293,6 @@ def mcd(
         distances=np.sqrt(d2),
         raw_distances=np.sqrt(raw_d2),
         h=h,
-        raw_logdet=float(np.linalg.slogdet(S_h)[1]),
+        raw_logdet=float(np.linalg.slogdet(_mean_cov(X[optima[0]])[1])[1]),
+        n_optima=len(optima),
     )
