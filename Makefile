@@ -1,23 +1,49 @@
 # tmmkit: `make demo` runs the main job on bundled real data, `make test` runs the tests.
+# Both install the exact versions of requirements/lock.txt (refreshed on purpose: `make lock`);
+# `make test-latest` runs the same suite with the newest versions pyproject.toml allows.
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+LOCK := requirements/lock.txt
+LATEST ?= .venv-latest
+UV_VERSION := 0.13.15
 
-.PHONY: demo test test-slow lint bench clean
+.PHONY: demo test test-latest test-slow lint bench lock docs-tables clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -e '.[dev]'
+	$(BIN)/pip install -q -r $(LOCK)
+	$(BIN)/pip install -q --no-deps --no-build-isolation -e .
 	touch $(STAMP)
 
 demo: $(STAMP)
 	$(BIN)/tmmkit demo
 
 test: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks scripts
 	$(BIN)/pytest -q
+
+# the same suite in a new virtualenv with the newest versions the ranges of pyproject.toml allow
+test-latest:
+	rm -rf $(LATEST)
+	$(PYTHON) -m venv $(LATEST)
+	$(LATEST)/bin/pip install -q --upgrade pip
+	$(LATEST)/bin/pip install -q --upgrade -e '.[dev]'
+	$(LATEST)/bin/python -c "import importlib.metadata as m; print('newest:', ', '.join(f'{p} {m.version(p)}' for p in ('numpy', 'scipy', 'numba', 'opencv-python-headless', 'scikit-learn', 'statsmodels')))"
+	$(LATEST)/bin/ruff check src tests benchmarks scripts
+	$(LATEST)/bin/pytest -q -p no:cacheprovider
+
+# refresh the lock on purpose: the newest versions the ranges allow, for every platform
+lock:
+	$(PYTHON) -m venv .venv-lock
+	.venv-lock/bin/pip install -q uv==$(UV_VERSION)
+	.venv-lock/bin/uv pip compile pyproject.toml requirements/build.in --extra dev --universal \
+		--python-version 3.11 --custom-compile-command "make lock" -o $(LOCK)
+	rm -rf .venv-lock
+
+docs-tables: $(STAMP)
+	$(BIN)/python scripts/levelling_table.py
 
 test-slow: $(STAMP)
 	$(BIN)/pytest -q -m slow
@@ -30,4 +56,4 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py
 
 clean:
-	rm -rf $(VENV) build dist src/*.egg-info .pytest_cache
+	rm -rf $(VENV) $(LATEST) build dist src/*.egg-info .pytest_cache

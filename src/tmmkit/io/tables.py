@@ -63,6 +63,12 @@ def read_table(
     if not rows:
         raise InputError(f"{p}: the file is empty")
     first = [c.strip() for c in rows[0][1]]
+    if len(first) == 1 and len(first[0].split()) > 1:
+        raise InputError(
+            f"{p}, line {rows[0][0]}: expected comma-separated values, found "
+            f"{len(first[0].split())} whitespace-separated fields (write the table as CSV with "
+            "a header line, e.g. x1,x2,x3,y)"
+        )
     if header is None:
         header = not all(_is_number(c) for c in first)
     if header:

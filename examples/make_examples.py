@@ -1,0 +1,71 @@
+"""Write the small example inputs of the README's "Command line, in one minute" (run from the
+repo root: ``.venv/bin/python examples/make_examples.py``; the files are committed, so this only
+documents how they were made and remakes them).
+
+- ``network/A.csv``, ``y.csv``, ``s.csv``: the levelling network of the thesis's appendix 2
+  (design of 9 height differences between 4 points, the one-outlier case, sigma 1 mm each);
+- ``photo/camera.toml`` and ``photo/tiepoints.txt``: a synthetic stereo pair made by
+  :mod:`tmmkit.photo.synthetic` (150 tie points of a facade with 0.4 m relief seen from 15 m,
+  a 1.5 m base sideways, 0.15 px noise, 30 % wrong matches; seeds 31 and 32) in the tie point
+  format of the thesis's Tab 20, pixels of a 1920 x 1080 camera with c = 1400 px. Its truth is
+  in the file's header.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from tmmkit.data import levelling_network
+from tmmkit.photo.synthetic import add_wrong_matches, synthetic_pair
+from tmmkit.photo.tiepoints import TiePoints, write_tiepoints
+
+HERE = Path(__file__).resolve().parent
+CAMERA = """# A 1920 x 1080 camera, c = 1400 px, principal point at the centre, no distortion.
+[camera]
+width = 1920
+height = 1080
+focal_px = 1400.0
+cx = 960.0
+cy = 540.0
+model = "brown"
+"""
+
+
+def network(folder: Path) -> None:
+    A, cases = levelling_network()
+    folder.mkdir(parents=True, exist_ok=True)
+    np.savetxt(folder / "A.csv", A, delimiter=",", header="H1,H2,H3,H4", comments="", fmt="%g")
+    np.savetxt(folder / "y.csv", cases["one_outlier"], header="dh", comments="", fmt="%.3f")
+    np.savetxt(folder / "s.csv", np.full(9, 0.001), header="sigma", comments="", fmt="%g")
+
+
+def photo(folder: Path) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "camera.toml").write_text(CAMERA)
+    pair = synthetic_pair(150, scene="relief", base="sideways", noise_px=0.15, seed=31)
+    xe1, xe2, wrong = add_wrong_matches(pair, 0.3, seed=32)
+    n = len(xe1)
+
+    def px(xe: np.ndarray) -> np.ndarray:
+        return np.column_stack([xe[:, 0] + 960.0, 540.0 - xe[:, 1]])
+
+    tp = TiePoints([str(i) for i in range(n)], [str(i) for i in range(n)], px(xe1), px(xe2),
+                   np.full((n, 4), 0.15), np.arange(n), np.arange(n) + 1)
+    omega, phi, kappa = pair.opk_deg
+    b = pair.b / np.linalg.norm(pair.b)
+    header = (
+        "synthetic pair (tmmkit.photo.synthetic, scene relief, base sideways, seeds 31/32)\n"
+        f"truth: omega {omega:.4f} phi {phi:.4f} kappa {kappa:.4f} deg, base direction "
+        f"{b[0]:.5f} {b[1]:.5f} {b[2]:.5f}\n"
+        f"wrong matches (0-based lines): {' '.join(map(str, np.flatnonzero(wrong)))}\n"
+        "name1 xi1 eta1 name2 xi2 eta2 sigma_xi1 sigma_eta1 sigma_xi2 sigma_eta2 [px]"
+    )
+    write_tiepoints(folder / "tiepoints.txt", tp, header=header)
+
+
+if __name__ == "__main__":
+    network(HERE / "network")
+    photo(HERE / "photo")
+    print(f"wrote {HERE / 'network'} and {HERE / 'photo'}")
