@@ -7,8 +7,8 @@ import re
 import shlex
 
 import pytest
-from conftest import ROOT
 
+from conftest import ROOT
 from tmmkit.cli.main import main
 
 
