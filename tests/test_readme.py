@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import re
 import shlex
+from pathlib import Path
 
 import pytest
 
-from conftest import ROOT
 from tmmkit.cli.main import main
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def readme_commands() -> list[str]:

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import importlib.util
+from pathlib import Path
 
-from conftest import ROOT
 from tmmkit.report.robust_tables import levelling_flags, levelling_markdown
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _script():

@@ -215,6 +215,20 @@ def _odometer_streams(cfg, m, odo: OdometerSeries, cal: OdometerCorrection, t_gn
     return streams
 
 
+def from_start(streams: list[tuple], t0: float) -> tuple[list[tuple], dict[str, int]]:
+    """The streams (model, t, z, R) without their measurements before the first state at t0
+    (an odometer or a second receiver that starts before the first fix), and how many each
+    stream lost, by the stream's name (only streams that lost any)."""
+    kept, skipped = [], {}
+    for mm, t, z, R in streams:
+        keep = np.asarray(t) >= t0
+        if not keep.all():
+            skipped[mm.name] = skipped.get(mm.name, 0) + int((~keep).sum())
+        if keep.any():
+            kept.append((mm, t[keep], z[keep], R[keep]))
+    return kept, skipped
+
+
 def initial_state(
     cfg: FusionConfig, m, fixes: Trajectory, odo: OdometerSeries | None, cal: OdometerCorrection
 ) -> tuple[np.ndarray, np.ndarray, float]:
@@ -364,10 +378,16 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun
     streams = [gstream]
     if odo is not None:
         streams += _odometer_streams(cfg, m, odo, cal, fixes.t)
-    seq = MeasurementSequence.from_streams(streams)
     x0, P0, t0 = initial_state(cfg, m, fixes, odo, cal)
+    streams, before_start = from_start(streams, t0)
+    seq = MeasurementSequence.from_streams(streams)
     res = make_filter(cfg, m).run(seq, x0, P0, t0)
     notes = []
+    if before_start:
+        notes.append(
+            "measurements before the first state (t0 = first GNSS fix) skipped: "
+            + ", ".join(f"{k} {v}" for k, v in before_start.items())
+        )
     smoothing = cfg.smooth and cfg.filter not in PARTICLE_FILTERS
     if cfg.smooth and not smoothing:
         notes.append(f"no smoother for the {cfg.filter} particle filter: filtered output only")
@@ -429,5 +449,6 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun
         "n_gated": int((res.status == 2).sum()),
         "n_downweighted": int((res.status == 3).sum()),
         "tight": tight_info,
+        "skipped_before_start": before_start,
     }
     return FusionRun(cfg, inputs, solutions, evaluation, cal, res, outages, drift, info)
