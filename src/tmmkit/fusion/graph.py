@@ -120,6 +120,65 @@ class BorderedBanded:
         x2 = self.Sinv @ (r[m:] - self.B.T @ y1)
         return np.concatenate([y1 - self.Y @ x2, x2])
 
+    def inverse_blocks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The blocks of N^-1 that a row touching epochs k, k+1 and the border needs:
+        diagonal (K, q, q), first off-diagonal Sigma_k,k+1 (K - 1, q, q), epoch-border
+        (K, q, g) and border (g, g). Backward recursion of the block tridiagonal inverse
+        (Sigma_k,k+1 = -S_k^-1 U_k Sigma_k+1,k+1), plus the border's share Y Sinv Y'."""
+        q, K, A = self.q, self.m // self.q, self.A
+        D = np.stack([A[k * q : (k + 1) * q, k * q : (k + 1) * q].toarray() for k in range(K)])
+        U = [A[k * q : (k + 1) * q, (k + 1) * q : (k + 2) * q].toarray() for k in range(K - 1)]
+        Sinv = np.empty_like(D)
+        Sk = D[0]
+        for k in range(K):
+            if k:
+                Sk = D[k] - U[k - 1].T @ Sinv[k - 1] @ U[k - 1]
+            Sinv[k] = np.linalg.inv(Sk)
+        diag = np.empty_like(D)
+        off = np.empty((max(K - 1, 0), q, q))
+        diag[K - 1] = Sinv[K - 1]
+        for k in range(K - 2, -1, -1):
+            G = Sinv[k] @ U[k]
+            off[k] = -G @ diag[k + 1]
+            diag[k] = Sinv[k] - off[k] @ G.T
+        Yk = self.Y.reshape(K, q, -1)
+        YS = Yk @ self.Sinv
+        diag += np.einsum("kig,kjg->kij", YS, Yk)
+        if K > 1:
+            off += np.einsum("kig,kjg->kij", YS[:-1], Yk[1:])
+        return diag, off, -YS, self.Sinv
+
+    def leverages(self, J: sp.spmatrix) -> np.ndarray:
+        """diag(J N^-1 J') for rows touching at most two consecutive epochs and the border
+        (the hat-matrix diagonal of a whitened Jacobian J: 1 - redundancy number)."""
+        q, K, g = self.q, self.m // self.q, self.S.shape[0]
+        diag, off, cross, border = self.inverse_blocks()
+        # local covariance of (epoch k, epoch k + 1, border) for every base epoch k
+        kb = max(K - 1, 1)
+        n_loc = 2 * q + g
+        Sig = np.zeros((kb, n_loc, n_loc))
+        Sig[:, :q, :q] = diag[:kb]
+        Sig[:, -g:, -g:] = border
+        Sig[:, :q, -g:] = cross[:kb]
+        Sig[:, -g:, :q] = np.swapaxes(cross[:kb], 1, 2)
+        if K > 1:
+            Sig[:, q : 2 * q, q : 2 * q] = diag[1:]
+            Sig[:, :q, q : 2 * q] = off
+            Sig[:, q : 2 * q, :q] = np.swapaxes(off, 1, 2)
+            Sig[:, q : 2 * q, -g:] = cross[1:]
+            Sig[:, -g:, q : 2 * q] = np.swapaxes(cross[1:], 1, 2)
+        J = J.tocoo()
+        epoch_cols = J.col < self.m
+        base = np.full(J.shape[0], K)
+        np.minimum.at(base, J.row[epoch_cols], J.col[epoch_cols] // q)
+        base = np.clip(np.where(base == K, 0, base), 0, kb - 1)
+        local = np.where(J.col < self.m, J.col - base[J.row] * q, 2 * q + (J.col - self.m))
+        if np.any((local < 0) | (local >= n_loc)):
+            raise NumericalError("leverages: a row spans more than two consecutive epochs")
+        Jl = np.zeros((J.shape[0], n_loc))
+        np.add.at(Jl, (J.row, local), J.data)
+        return np.einsum("ri,rij,rj->r", Jl, Sig[base], Jl)
+
     def block_covariances(self, idx: list[int]) -> np.ndarray:
         """Blocks (K, len(idx), len(idx)) of N^-1 for the unknowns ``idx`` of every epoch: the
         backward recursion of the block tridiagonal inverse (S_k forward Schur complements,

@@ -1,0 +1,1 @@
+"""Simulations with known truth: GNSS + odometer drives (:mod:`tmmkit.simulate.drive`)."""
