@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tmmkit.filters import EKF, IMM, UKF, MeasurementSequence, ParticleFilter, smooth
-from tmmkit.motion import model, position, speed, wrap
+from tmmkit.motion import heading, model, position, speed, wrap
 
 CTRV = model("ctrv")
 
@@ -84,3 +84,36 @@ def test_lever_arm_is_estimated_through():
     e_ignored = np.hypot(*(ignored.x_smooth[:, :2] - Xe[:, :2]).T)
     assert np.sqrt(np.mean(e_lever**2)) < 0.4
     assert np.sqrt(np.mean(e_ignored**2)) > 1.2  # ~ the 1.55 m lever length
+
+
+@pytest.mark.parametrize("kind", ["ekf", "ukf"])
+def test_heading_fixes_across_pi(kind):
+    """Heading fixes (0.02 rad) every second while circling: the measured heading jumps from
+    +pi to -pi each turn, so the innovation must be wrapped (z - h(x) of ~2 pi otherwise). Not
+    wrapping it ends 2.03 rad / 76 m off (checked by hand on gaussian_update); the wrapped
+    update ends 0.027 rad / 0.24 m off (seed 0)."""
+    rng = np.random.default_rng(0)
+    K = 90
+    t = np.arange(K) * 1.0
+    X = truth(t)
+    zh = wrap(X[:, 2:3] + 0.02 * rng.standard_normal((K, 1)))
+    zo = X[:, 3:4] + 0.05 * rng.standard_normal((K, 1))
+    tg = t[::10]  # sparse GNSS: the heading fixes carry the turn between them
+    zg = X[::10, :2] + 0.5 * rng.standard_normal((tg.size, 2))
+    seq = MeasurementSequence.from_streams(
+        [
+            (position(CTRV), tg, zg, np.eye(2) * 0.25),
+            (heading(CTRV), t, zh, [[4e-4]]),
+            (speed(CTRV), t + 0.5, zo, [[0.0025]]),
+        ]
+    )
+    assert np.sum(np.abs(np.diff(zh[:, 0])) > np.pi) >= 3  # the fixes do cross +-pi
+    Q = CTRV.noise(sigma_accel=0.1, sigma_yaw_accel=0.02)
+    x0, P0 = X[0], np.diag([0.25, 0.25, 0.01, 0.01, 1e-3])
+    f = EKF(CTRV, Q) if kind == "ekf" else UKF(CTRV, Q)
+    r = f.run(seq, x0, P0)
+    e = heading_errors(r)
+    assert e.max() < 0.1  # 0.068 rad at most: ~3.4 sigma of one fix
+    end = truth(r.t[-1:])[0]
+    assert e[-1] < 0.06  # 0.027 rad
+    assert np.hypot(*(r.x[-1, :2] - end[:2])) < 0.6  # 0.24 m (0.5 m GNSS every 10 s)
