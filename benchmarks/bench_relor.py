@@ -6,8 +6,9 @@ findEssentialMat + recoverPose (RANSAC, LMEDS, USAC_MAGSAC) on the same points.
    sideways, a random scene with a forward base, a planar facade seen sideways. Per method:
    rotation error [deg] against the truth (median, 95th percentile), precision and recall of the
    flagged wrong matches, CPU time per pair [ms].
-2. Real data: 50 consecutive pairs of KITTI odometry (frames 0-50 of /work/shared/data/kitti-
-   odometry-seq1), SIFT tie points, rotation error against the ground-truth poses.
+2. Real data: 50 consecutive pairs of KITTI odometry (frames 0-50 of kitti-odometry-seq1 in the
+   shared data folder: $TMMKIT_SHARED_DATA, else ../shared/data beside the repository), SIFT tie
+   points, rotation error against the ground-truth poses.
 
 Writes benchmarks/results/relor.json and benchmarks/results/relor.md. Run:
     .venv/bin/python benchmarks/bench_relor.py [--trials 20] [--no-kitti]
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 
@@ -30,7 +32,9 @@ from tmmkit.photo.relor import relative_orientation
 from tmmkit.photo.synthetic import add_wrong_matches, synthetic_pair
 
 OUT = Path(__file__).parent / "results"
-KITTI = Path("/work/shared/data/kitti-odometry-seq1")
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = Path(os.environ.get("TMMKIT_SHARED_DATA") or ROOT.parent / "shared" / "data")
+KITTI = SHARED / "kitti-odometry-seq1"
 CV_METHODS = {"opencv RANSAC": cv2.RANSAC, "opencv LMEDS": cv2.LMEDS,
               "opencv USAC_MAGSAC": cv2.USAC_MAGSAC}
 TM_METHODS = ("lms+fs", "lms+ransac")
@@ -202,6 +206,8 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=20)
     ap.add_argument("--no-kitti", action="store_true")
     args = ap.parse_args()
+    if not args.no_kitti and not KITTI.exists():
+        print(f"KITTI sample not found at {KITTI} (set TMMKIT_SHARED_DATA): its part is skipped")
     res = {"timing": no_outlier_timing(), "synthetic": synthetic(args.trials),
            "kitti": None if args.no_kitti or not KITTI.exists() else kitti(),
            "opencv": cv2.__version__}

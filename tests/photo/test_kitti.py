@@ -1,8 +1,7 @@
-"""Real data: consecutive KITTI odometry frames (/work/shared/data/kitti-odometry-seq1, KITTI,
-Geiger et al., CC BY-NC-SA 3.0), SIFT tie points, cleaning + relative orientation against the
-ground-truth poses and OpenCV's essential-matrix route on the same points."""
-
-from pathlib import Path
+"""Real data: consecutive KITTI odometry frames (kitti-odometry-seq1 of the shared data folder,
+$TMMKIT_SHARED_DATA or ../shared/data; KITTI, Geiger et al., CC BY-NC-SA 3.0), SIFT tie points,
+cleaning + relative orientation against the ground-truth poses and OpenCV's essential-matrix
+route on the same points."""
 
 import cv2
 import numpy as np
@@ -13,19 +12,25 @@ from tmmkit.photo.approx import opencv_to_photo
 from tmmkit.photo.cleaning import clean_tiepoints
 from tmmkit.photo.matching import match_images
 
-KITTI = Path("/work/shared/data/kitti-odometry-seq1")
-pytestmark = pytest.mark.skipif(not KITTI.exists(), reason="KITTI sample not available")
 S = np.diag([1.0, -1.0, -1.0])
 
 
-def test_kitti_pairs_rotation_against_poses():
-    P = np.loadtxt(KITTI / "calib.txt")[0].reshape(3, 4)
+@pytest.fixture
+def kitti(shared_data):
+    d = shared_data / "kitti-odometry-seq1"
+    if not d.is_dir():
+        pytest.skip(f"KITTI sample not found at {d} (shared data: set TMMKIT_SHARED_DATA)")
+    return d
+
+
+def test_kitti_pairs_rotation_against_poses(kitti):
+    P = np.loadtxt(kitti / "calib.txt")[0].reshape(3, 4)
     f, cx, cy = P[0, 0], P[0, 2], P[1, 2]
-    poses = np.loadtxt(KITTI / "poses.txt").reshape(-1, 3, 4)
+    poses = np.loadtxt(kitti / "poses.txt").reshape(-1, 3, 4)
     ours, theirs = [], []
     for i in range(0, 40, 8):
-        a = cv2.imread(str(KITTI / "image_l" / f"{i:06d}.png"), cv2.IMREAD_GRAYSCALE)
-        b = cv2.imread(str(KITTI / "image_l" / f"{i + 1:06d}.png"), cv2.IMREAD_GRAYSCALE)
+        a = cv2.imread(str(kitti / "image_l" / f"{i:06d}.png"), cv2.IMREAD_GRAYSCALE)
+        b = cv2.imread(str(kitti / "image_l" / f"{i + 1:06d}.png"), cv2.IMREAD_GRAYSCALE)
         uv1, uv2 = match_images(a, b, detector="sift", max_features=1500)
         assert len(uv1) > 200
         xe1 = np.column_stack([uv1[:, 0] - cx, cy - uv1[:, 1]])
