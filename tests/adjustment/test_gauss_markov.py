@@ -56,7 +56,12 @@ def test_levelling_network_ls_and_mdb():
     A, cases = levelling_network()
     res = least_squares(A, cases["no_outlier"])
     assert res.redundancy == 5
-    # Redundancy numbers of this network: the four direct observations share r = 0.4 ... by symmetry.
+    # Redundancy numbers r_i = 1 - a_i (A'A)^-1 a_i' (closed form, exact fractions): the network
+    # is the complete graph on {datum, H1..H4} less the edge H2-H4, so by its symmetry the
+    # three observations among {datum, H1, H3} (H1, H3, H3-H1) share one value, 3/5, the six
+    # touching H2 or H4 another, 8/15 (1 - the edge's effective resistance); their sum is f = 5.
+    r_exact = np.where(np.isin(np.arange(9), [0, 2, 5]), 3 / 5, 8 / 15)
+    np.testing.assert_allclose(res.redundancy_numbers, r_exact, rtol=0, atol=1e-12)
     assert res.redundancy_numbers.sum() == pytest.approx(5.0)
     expected_mdb = 4.1321 * res.sigma0 / np.sqrt(res.redundancy_numbers)
     np.testing.assert_allclose(res.mdb, expected_mdb, rtol=1e-4)

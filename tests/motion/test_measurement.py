@@ -70,4 +70,14 @@ def test_velocity_is_the_cartesian_velocity_and_defined_at_rest(name):
     rest = m.from_common(np.array([1.0, 2.0, 0.3, 0.0, 0.0, 0.0]))
     J = velocity(m).jacobian(rest)
     assert np.all(np.isfinite(J))
+    # h is smooth at rest for every model (CV/ACT: linear in vx, vy; CTRV/CTRA: v (cos, sin)
+    # theta): the central differences (step 1e-6, error ~1e-12) are the Jacobian; for
+    # CTRV/CTRA d/dv = (cos 0.3, sin 0.3) and d/dtheta = 0 (closed form)
+    e = 1e-6 * np.eye(m.dim)
+    Jn = np.stack([(velocity(m).h(rest + d) - velocity(m).h(rest - d)) / 2e-6 for d in e], -1)
+    np.testing.assert_allclose(J, Jn, rtol=0, atol=1e-8)
+    if "theta" in m.state_names:
+        it, iv = m.state_names.index("theta"), m.state_names.index("v")
+        np.testing.assert_allclose(J[:, iv], [np.cos(0.3), np.sin(0.3)], atol=1e-15)
+        np.testing.assert_allclose(J[:, it], 0.0, atol=1e-15)
     assert np.linalg.matrix_rank(J) == (2 if name in ("cv", "act") else 1)

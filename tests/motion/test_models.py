@@ -58,6 +58,15 @@ def test_continuous_across_zero_turn_rate(name):
     for k in range(m.dim):
         slope = np.gradient(F[:, k], ws)
         assert np.all(np.isfinite(slope))
+    # across the series switch (|w| <= 1.5e-10, ws[40:81]) F moves by dF/dw w (~25 w: < 4e-9)
+    # and the analytic Jacobian by as little; the central difference at w = +-1e-4 (truncation
+    # h^2/6 d3F/dw3 < 1e-6, observed 1.6e-7) equals the analytic omega column at w = 0
+    np.testing.assert_allclose(F[40:81], np.broadcast_to(F[60], F[40:81].shape), rtol=0, atol=1e-8)
+    assert np.abs(np.diff(J[40:81], axis=0)).max() < 1e-8
+    h = 1e-4
+    xp, xm = np.array(STATES[name](h)), np.array(STATES[name](-h))
+    dF = (m.f(xp, T) - m.f(xm, T)) / (2 * h)
+    np.testing.assert_allclose(dF, J[60][:, m.state_names.index("omega")], rtol=0, atol=1e-6)
     ref = np.array([integrate(m, x, T) for x in X[::15]])
     np.testing.assert_allclose(F[::15], ref, atol=1e-9, rtol=0)
     # Jacobian at w and -w around 0 converge to the w = 0 value

@@ -124,6 +124,10 @@ def test_outputs_residuals_model_points():
     p = synthetic_pair(80, scene="random", base="sideways", seed=9, base_length=1.5)
     r = relative_orientation(p.xe1, p.xe2, p.c, sigmas=NOISE, base_length=1.5)
     assert r.residuals.shape == (80, 4)
+    # sigma0 is the Gauss-Helmert one: v'Pv / f with P = 1 / 0.15^2 and f = 80 conditions - 5
+    # unknowns (its definition); the point residuals are the rows' norms
+    assert r.sigma0 == pytest.approx(np.sqrt(np.sum(r.residuals**2) / NOISE**2 / 75), rel=1e-10)
+    np.testing.assert_allclose(r.point_residuals, np.linalg.norm(r.residuals, axis=1), rtol=1e-12)
     assert r.sigma0_px == pytest.approx(r.sigma0 * NOISE)
     assert r.sigma0 == pytest.approx(1.0, abs=0.25)
     assert np.all(r.in_front)

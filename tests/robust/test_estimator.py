@@ -43,6 +43,8 @@ def test_no_intercept_and_errors():
     X, y = data()
     est = RobustRegressor("ls", fit_intercept=False).fit(X, y)
     assert est.intercept_ == 0.0 and est.coef_.shape == (2,)
+    # no intercept: least squares through the origin (peer: numpy's lstsq)
+    np.testing.assert_allclose(est.coef_, np.linalg.lstsq(X, y, rcond=None)[0], rtol=1e-10)
     with pytest.raises(ValueError, match="unknown method"):
         RobustRegressor("nope").fit(X, y)
     with pytest.raises(ValueError, match="features"):
