@@ -102,6 +102,15 @@ def test_probabilities_survive_likelihood_underflow():
     mu = r.mode_probabilities[-1]
     assert np.all(np.isfinite(mu)) and abs(mu[0] - mu[1]) > 0.01
     assert np.all(-0.5 * r.extras["per_model"][0]["nis"][-1:] < -700)  # exp() underflows
+    # the closed form in logs: mu_j = c_j L_j / sum, log L_j = -(nis_j + log det S_j + 2 log 2 pi) / 2
+    per, c = r.extras["per_model"], r.extras["predicted_mode_probabilities"][-1]
+    lw = np.array(
+        [
+            np.log(c[j]) - 0.5 * (d["nis"][-1] + np.linalg.slogdet(d["S"][-1, :2, :2])[1])
+            for j, d in enumerate(per)
+        ]
+    )
+    np.testing.assert_allclose(mu, np.exp(lw - lw.max()) / np.exp(lw - lw.max()).sum(), rtol=1e-9)
 
 
 def test_models_with_different_dimensions_ctra_output():

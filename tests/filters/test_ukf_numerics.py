@@ -58,6 +58,12 @@ def test_source_failure_case_survived():
     assert err < 1.1 * err_ekf
     smooth(r)
     assert np.all(np.isfinite(r.x_smooth))
+    # the smoother after the repaired start: as good as the EKF's (peer; 0.892 vs 0.878 m) and
+    # better than the filter (1.43 m; 2 m GNSS noise)
+    es = np.sqrt(np.mean(np.sum((r.x_smooth - truth)[:, [0, 2]] ** 2, axis=1)))
+    ref_s = smooth(ref).x_smooth
+    es_ekf = np.sqrt(np.mean(np.sum((ref_s - truth)[:, [0, 2]] ** 2, axis=1)))
+    assert es < 1.05 * es_ekf and es < 0.7 * err
 
 
 def test_sqrt_factor_repairs_are_recorded():

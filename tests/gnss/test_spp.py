@@ -186,6 +186,10 @@ def test_an_epoch_without_one_constellation_keeps_the_robust_start_and_redundanc
     ep, rx = _epochs([(6, 3), (5, 0)], np.random.default_rng(3))
     r = single_point_positioning(ep, method="ls")
     assert np.isfinite(r.sigma0[1])  # f = 5 - 4 = 1, not 5 - 5
+    # its definition with f = 1: sigma0^2 = v'Pv / 1, P = 1 / var ("given" weighting)
+    v = ep.valid[1]
+    vpv = np.sum(r.residuals[1, v] ** 2 / ep.var[1, v])
+    assert r.n_used[1] == 5 and r.sigma0[1] == pytest.approx(np.sqrt(vpv), rel=1e-10)
     ep, rx = _epochs([(6, 0), (6, 3)], np.random.default_rng(5), {(0, 2)})
     r = single_point_positioning(ep, method="snooping")
     assert r.rejected(0) == [2]
