@@ -111,3 +111,39 @@ def test_bad_input_is_reported():
         least_squares(np.ones((3, 1)), np.array([1.0, np.nan, 2.0]))
     with pytest.raises(InputError, match="sigma"):
         least_squares(np.ones((3, 1)), np.ones(3), sigma=np.array([1.0, -1.0, 1.0]))
+
+
+def test_covariance_and_zero_weight_observations():
+    # peer: statsmodels' WLS; covariance = sigma0^2 Qxx (its definition), std = sqrt(diag)
+    import statsmodels.api as sm
+
+    rng = np.random.default_rng(11)
+    A = np.column_stack([np.ones(15), np.linspace(0, 3, 15), np.linspace(0, 3, 15) ** 2])
+    sigma = rng.uniform(0.5, 2.0, 15)
+    y = A @ [1.0, -2.0, 0.5] + sigma * rng.normal(size=15)
+    res = least_squares(A, y, sigma=sigma)
+    peer = sm.WLS(y, A, weights=1 / sigma**2).fit()
+    np.testing.assert_allclose(res.covariance, peer.cov_params(), rtol=1e-9)
+    np.testing.assert_allclose(res.covariance, res.sigma0**2 * res.cofactor, rtol=1e-12)
+    np.testing.assert_allclose(res.std_params, peer.bse, rtol=1e-9)
+    # a zero weight: the observation takes no part (the fit equals the one without it), its
+    # redundancy number is 0 and its row of R is zero
+    p = 1 / sigma**2
+    p[4] = 0.0
+    zero = least_squares(A, y, weights=p)
+    without = least_squares(np.delete(A, 4, 0), np.delete(y, 4), sigma=np.delete(sigma, 4))
+    np.testing.assert_allclose(zero.params, without.params, rtol=1e-10)
+    assert zero.redundancy_numbers[4] == 0.0 and zero.w[4] == 0.0
+    np.testing.assert_allclose(np.delete(zero.redundancy_numbers, 4), without.redundancy_numbers)
+    assert zero.redundancy == without.redundancy == 11
+    np.testing.assert_array_equal(zero.redundancy_matrix()[4], 0.0)
+
+
+@pytest.mark.parametrize("bad", [0.0, -0.1, 1.0, 1.5])
+def test_probabilities_outside_the_open_unit_interval_are_refused(bad):
+    with pytest.raises(InputError, match="alpha must be in"):
+        delta0(bad, 0.8)
+    with pytest.raises(InputError, match="power must be in"):
+        delta0(0.001, bad)
+    with pytest.raises(InputError, match="alpha"):
+        w_test_critical(bad)
