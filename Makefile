@@ -31,3 +31,8 @@ bench: $(STAMP)
 
 clean:
 	rm -rf $(VENV) build dist src/*.egg-info .pytest_cache
+
+.PHONY: mutation
+# mutation testing (cosmic-ray), a bounded seeded sample per target: see docs/testing.md
+mutation: $(STAMP)
+	BIN=$(BIN) bash mutation/run.sh
