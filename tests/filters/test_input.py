@@ -82,6 +82,15 @@ def test_nan_measurement_is_a_recorded_skip():
         np.testing.assert_allclose(r.x[4], r.x_pred[4])
     r = smooth(run(EKF(M, Q), seq, X0, P0))
     assert np.all(np.isfinite(r.x_smooth))
+    # peer: the skip is the limit R -> inf of an update (any z; here a wrong one, R = 1e12 I:
+    # the update moves the state by ~ P / R |nu| ~ 1e-10)
+    evs = [
+        Measurement(tt, PM, [0.0, 0.0] if i == 4 else zz, np.eye(2) * (1e12 if i == 4 else 1.0))
+        for i, (tt, zz) in enumerate(zip(t, z, strict=True))
+    ]
+    r_inf = smooth(run(EKF(M, Q), MeasurementSequence(evs), X0, P0))
+    np.testing.assert_allclose(r.x_smooth, r_inf.x_smooth, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(r.P_smooth, r_inf.P_smooth, rtol=0, atol=1e-8)
     with pytest.raises(InputError, match="no smoother"):
         smooth(run(ParticleFilter(M, Q, 100), seq, X0, P0))
 
