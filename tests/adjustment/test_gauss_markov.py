@@ -147,3 +147,16 @@ def test_probabilities_outside_the_open_unit_interval_are_refused(bad):
         delta0(0.001, bad)
     with pytest.raises(InputError, match="alpha"):
         w_test_critical(bad)
+
+
+def test_data_snooping_keeps_a_redundancy_of_two():
+    # the mean of 6 values with 3 gross errors and a 1 m one (w-test, sigma0 = 1 cm known):
+    # snooping rejects the largest |w| first (90, 50, 30) and then stops, as documented, because
+    # one more rejection (the 11.0) would leave f = 1 < 2, whatever max_rejections
+    y = np.array([10.0, 10.01, 30.0, 11.0, 50.0, 90.0])
+    A = np.ones((6, 1))
+    for limit in (None, 10):
+        res, rejected = data_snooping(A, y, sigma0_apriori=0.01, max_rejections=limit)
+        assert res.redundancy == 2
+        assert list(rejected) == [5, 4, 2]
+        assert res.params[0] == pytest.approx((10.0 + 10.01 + 11.0) / 3, abs=1e-12)

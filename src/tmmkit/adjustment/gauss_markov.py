@@ -279,7 +279,7 @@ def data_snooping(
         res = least_squares(
             A, y, weights=p, sigma0_apriori=sigma0_apriori, alpha=alpha, power=power
         )
-        if len(rejected) >= limit or res.redundancy < 2:
+        if len(rejected) >= limit or res.redundancy - 1 < 2:  # a rejection would leave f < 2
             break
         score = np.abs(res.w)
         i = int(np.argmax(score))
