@@ -111,6 +111,10 @@ def test_bad_input_is_reported():
         least_squares(np.ones((3, 1)), np.array([1.0, np.nan, 2.0]))
     with pytest.raises(InputError, match="sigma"):
         least_squares(np.ones((3, 1)), np.ones(3), sigma=np.array([1.0, -1.0, 1.0]))
+    with pytest.raises(InputError, match="sigma must be 3"):
+        least_squares(np.ones((3, 1)), np.ones(3), sigma=np.array([1.0, 1.0]))
+    with pytest.raises(InputError, match="sigma must be 3"):
+        least_squares(np.ones((3, 1)), np.ones(3), sigma=np.array([1.0, np.inf, 1.0]))
 
 
 def test_covariance_and_zero_weight_observations():
@@ -160,3 +164,7 @@ def test_data_snooping_keeps_a_redundancy_of_two():
         assert res.redundancy == 2
         assert list(rejected) == [5, 4, 2]
         assert res.params[0] == pytest.approx((10.0 + 10.01 + 11.0) / 3, abs=1e-12)
+    # the same with the 1 cm as a priori sigmas and sigma0 = 1
+    res_s, rejected_s = data_snooping(A, y, sigma=np.full(6, 0.01), sigma0_apriori=1.0)
+    assert list(rejected_s) == [5, 4, 2]
+    np.testing.assert_allclose(res_s.w, res.w, rtol=1e-9)
