@@ -102,8 +102,11 @@ def test_huber_standardises_by_the_measurement_sigma(R):
         assert hub.status[k_event] == DOWNWEIGHTED
         w = assert_huber_fixed_point(hub, k_event, R, 1.5)
         assert np.all(w < 0.2)
-        for k in np.flatnonzero((hub.status == DOWNWEIGHTED) & (hub.kind == 0)):
-            assert_huber_fixed_point(hub, k, R, 1.5)
+        # every GNSS event: the fixed point holds, and the status says whether a weight is < 1
+        for k in np.flatnonzero(hub.kind == 0):
+            w = assert_huber_fixed_point(hub, k, R, 1.5)
+            assert (hub.status[k] == DOWNWEIGHTED) == (w.min() < 1.0), k
+        assert 1 <= np.sum(hub.status == DOWNWEIGHTED) < 60  # 32 of 120 with the correlated R
 
 
 @pytest.mark.parametrize("R", [1.0, 4.0, 0.25])
