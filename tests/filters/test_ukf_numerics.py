@@ -118,3 +118,38 @@ def test_square_root_ukf_matches_ukf_and_survives():
     a = UKF(m, Q, alpha=1e-3).run(seq, x0, P0)
     b = SquareRootUKF(m, Q, alpha=1e-3).run(seq, x0, P0)
     np.testing.assert_allclose(b.x[:, :2], a.x[:, :2], atol=1e-4)
+
+
+def test_square_root_repairs_closed_forms():
+    """Each outcome of the square root on 2 x 2 matrices with closed-form answers."""
+    from tmmkit.filters.sqrt import sqrt_factor
+
+    # lower triangle [[2, -2.5], [-2.5, 2]] indefinite, the symmetrised [[2, .25], [.25, 2]] is
+    # positive definite: its Cholesky factor
+    rep = []
+    S = sqrt_factor(np.array([[2.0, 3.0], [-2.5, 2.0]]), "cholesky", 7, rep)
+    assert rep == [(7, "cholesky failed: symmetrised the covariance")]
+    np.testing.assert_allclose(S, np.linalg.cholesky([[2.0, 0.25], [0.25, 2.0]]), rtol=1e-14)
+    # [[1, 2], [2, 1]]: eigenvalues 3 and -1 along (1, 1) and (1, -1): the clipped square root
+    # reproduces 3 u u' = 1.5 [[1, 1], [1, 1]]
+    indefinite = np.array([[1.0, 2.0], [2.0, 1.0]])
+    rep = []
+    S = sqrt_factor(indefinite, "cholesky", 3, rep)
+    assert rep == [(3, "cholesky failed: eigen square root, 1 negative eigenvalue(s) clipped to 0")]
+    np.testing.assert_allclose(S @ S.T, np.full((2, 2), 1.5), atol=1e-14)
+    rep = []
+    S = sqrt_factor(indefinite, "eigen", 4, rep)
+    assert rep == [(4, "eigen square root: 1 negative eigenvalue(s) clipped")]
+    np.testing.assert_allclose(S @ S.T, np.full((2, 2), 1.5), atol=1e-14)
+    # positive definite: eigen = V diag(sqrt(lambda)) (peer: numpy's eigh), not the Cholesky
+    # factor; svd the same product; nothing recorded
+    P = np.array([[4.0, 2.0], [2.0, 3.0]])
+    lam, V = np.linalg.eigh(P)
+    rep = []
+    S = sqrt_factor(P, "eigen", 0, rep)
+    np.testing.assert_allclose(S, V * np.sqrt(lam), rtol=1e-12)
+    assert abs(S[0, 1]) > 0.5  # not lower triangular
+    np.testing.assert_allclose(sqrt_factor(P, "cholesky", 0, rep), np.linalg.cholesky(P))
+    Ssvd = sqrt_factor(P, "svd", 0, rep)
+    np.testing.assert_allclose(Ssvd @ Ssvd.T, P, rtol=1e-12)
+    assert rep == []
