@@ -153,3 +153,28 @@ def test_square_root_repairs_closed_forms():
     Ssvd = sqrt_factor(P, "svd", 0, rep)
     np.testing.assert_allclose(Ssvd @ Ssvd.T, P, rtol=1e-12)
     assert rep == []
+
+
+def test_innovation_inverse_failures_are_named():
+    """The closed-form 1x1 / 2x2 inverses and Gauss-Jordan beyond, their failure codes and the
+    messages they become."""
+    from tmmkit.filters.gaussian import update_error
+    from tmmkit.filters.kernels import small_inverse_into
+
+    def msg(S):
+        S = np.asarray(S, dtype=float)
+        out = np.empty_like(S)
+        code, value = small_inverse_into(S, out)
+        return str(update_error(code, value, 5, "fix")), out
+
+    assert msg([[-1.0]])[0] == "epoch 5: innovation variance of fix is -1.0"
+    assert msg([[1.0, 2.0], [2.0, 1.0]])[0].endswith(
+        "innovation covariance of fix is not positive definite"
+    )
+    assert msg(np.ones((3, 3)))[0].endswith("innovation covariance of fix is singular")
+    for S in (
+        [[4.0]],
+        [[4.0, 1.0], [1.0, 3.0]],
+        [[4.0, 1.0, 0.5], [1.0, 3.0, 0.2], [0.5, 0.2, 2.0]],
+    ):
+        np.testing.assert_allclose(msg(S)[1], np.linalg.inv(S), rtol=1e-12)  # peer: numpy
