@@ -149,3 +149,29 @@ def test_bad_input():
         relative_orientation(line, line + 3.0, p.c)
     with pytest.raises(InputError, match="shape"):
         relative_orientation(p.xe1, p.xe2[:10], p.c)
+
+
+def test_parametrisation_geometry_closed_forms():
+    import dataclasses
+
+    from tmmkit.photo.coplanarity import Parametrisation, opk_rows
+
+    x = [0.3, -0.2, 0.01, 0.02, 0.03]
+    # asymmetric, bx fixed = 1: R1 = I, b = (1, by, bz), db/d(by, bz) the unit rows
+    R1, b, db, R2 = Parametrisation().geometry(x)
+    np.testing.assert_array_equal(R1, np.eye(3))
+    np.testing.assert_array_equal(b, [1.0, 0.3, -0.2])
+    np.testing.assert_array_equal(db, [[0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    np.testing.assert_allclose(R2, opk_rows(0.01, 0.02, 0.03), rtol=0, atol=1e-15)
+    # symmetric, base along y = 2: image 1 turns about x and z only (phi1 = 0), R = R1' R2
+    p = Parametrisation("symmetric", fixed_axis=1, b_fixed=2.0)
+    R1, b, db, R2 = p.geometry(x)
+    np.testing.assert_allclose(R1, opk_rows(0.3, 0.0, -0.2), rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(b, [0.0, 2.0, 0.0])
+    assert db.shape == (0, 3)
+    R, bb = p.relative(x)
+    np.testing.assert_allclose(R, R1.T @ R2, atol=1e-15)
+    np.testing.assert_allclose(bb, R1.T @ b, atol=1e-15)
+    assert np.linalg.norm(bb) == pytest.approx(2.0, rel=1e-15)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        p.model = "asymmetric"
