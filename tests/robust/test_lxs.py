@@ -147,3 +147,23 @@ def test_lts_large_n_is_fast_and_correct():
     assert elapsed < 20.0
     assert np.allclose(r.params, beta, atol=0.03)
     assert r.outliers[: m // 5].mean() > 0.99
+
+
+def test_common_weight_and_criterion_without_intercept():
+    rng = np.random.default_rng(4)
+    A = np.column_stack([np.ones(40), rng.normal(size=40)])
+    y = A @ [1.0, 2.0] + 0.1 * rng.normal(size=40)
+    y[:6] += 8.0
+    # a weight common to all observations scales the problem, not the fit (closed form)
+    for f in (lts, lms):
+        a, b = f(A, y, seed=0), f(A, y, weights=np.full(40, 4.0), seed=0)
+        np.testing.assert_allclose(b.params, a.params, rtol=1e-10)
+    # the LMS criterion of fits with no intercept to re-optimise: the h-th smallest squared
+    # residual of each (peer: a full sort)
+    from tmmkit.robust.lxs import lms_criterion
+
+    coef = rng.normal(size=(7, 2))
+    crit, same = lms_criterion(A[:, 1:] * 1.0, y, coef[:, 1:], 23, None)
+    ref = np.sort((y[None, :] - coef[:, 1:] @ A[:, 1:].T) ** 2, axis=1)[:, 22]
+    np.testing.assert_array_equal(crit, ref)
+    np.testing.assert_array_equal(same, coef[:, 1:])
