@@ -167,3 +167,19 @@ def test_common_weight_and_criterion_without_intercept():
     ref = np.sort((y[None, :] - coef[:, 1:] @ A[:, 1:].T) ** 2, axis=1)[:, 22]
     np.testing.assert_array_equal(crit, ref)
     np.testing.assert_array_equal(same, coef[:, 1:])
+
+
+def test_integral_float_h_and_an_exact_fit():
+    # h = 30.0 is the integer 30, not a fraction
+    assert resolve_h(30.0, 50, 2) == resolve_h(30, 50, 2) == 30
+    # 30 of 40 points exactly on y = 1 + 2 x: the raw scale is 0, the reweighting keeps exactly
+    # the 30 and the fit is the line to rounding
+    x = np.linspace(0.0, 3.0, 40)
+    A = np.column_stack([np.ones(40), x])
+    y = 1.0 + 2.0 * x
+    bad = np.arange(0, 40, 4)
+    y[bad] += np.linspace(5.0, 14.0, bad.size)
+    for f in (lts, lms):
+        r = f(A, y, seed=0)
+        np.testing.assert_allclose(r.params, [1.0, 2.0], rtol=0, atol=1e-10)
+        np.testing.assert_array_equal(np.flatnonzero(r.weights == 0), bad)
