@@ -58,6 +58,12 @@ def test_source_failure_case_survived():
     assert err < 1.1 * err_ekf
     smooth(r)
     assert np.all(np.isfinite(r.x_smooth))
+    # the smoother after the repaired start: as good as the EKF's (peer; 0.892 vs 0.878 m) and
+    # better than the filter (1.43 m; 2 m GNSS noise)
+    es = np.sqrt(np.mean(np.sum((r.x_smooth - truth)[:, [0, 2]] ** 2, axis=1)))
+    ref_s = smooth(ref).x_smooth
+    es_ekf = np.sqrt(np.mean(np.sum((ref_s - truth)[:, [0, 2]] ** 2, axis=1)))
+    assert es < 1.05 * es_ekf and es < 0.7 * err
 
 
 def test_sqrt_factor_repairs_are_recorded():
@@ -112,3 +118,63 @@ def test_square_root_ukf_matches_ukf_and_survives():
     a = UKF(m, Q, alpha=1e-3).run(seq, x0, P0)
     b = SquareRootUKF(m, Q, alpha=1e-3).run(seq, x0, P0)
     np.testing.assert_allclose(b.x[:, :2], a.x[:, :2], atol=1e-4)
+
+
+def test_square_root_repairs_closed_forms():
+    """Each outcome of the square root on 2 x 2 matrices with closed-form answers."""
+    from tmmkit.filters.sqrt import sqrt_factor
+
+    # lower triangle [[2, -2.5], [-2.5, 2]] indefinite, the symmetrised [[2, .25], [.25, 2]] is
+    # positive definite: its Cholesky factor
+    rep = []
+    S = sqrt_factor(np.array([[2.0, 3.0], [-2.5, 2.0]]), "cholesky", 7, rep)
+    assert rep == [(7, "cholesky failed: symmetrised the covariance")]
+    np.testing.assert_allclose(S, np.linalg.cholesky([[2.0, 0.25], [0.25, 2.0]]), rtol=1e-14)
+    # [[1, 2], [2, 1]]: eigenvalues 3 and -1 along (1, 1) and (1, -1): the clipped square root
+    # reproduces 3 u u' = 1.5 [[1, 1], [1, 1]]
+    indefinite = np.array([[1.0, 2.0], [2.0, 1.0]])
+    rep = []
+    S = sqrt_factor(indefinite, "cholesky", 3, rep)
+    assert rep == [(3, "cholesky failed: eigen square root, 1 negative eigenvalue(s) clipped to 0")]
+    np.testing.assert_allclose(S @ S.T, np.full((2, 2), 1.5), atol=1e-14)
+    rep = []
+    S = sqrt_factor(indefinite, "eigen", 4, rep)
+    assert rep == [(4, "eigen square root: 1 negative eigenvalue(s) clipped")]
+    np.testing.assert_allclose(S @ S.T, np.full((2, 2), 1.5), atol=1e-14)
+    # positive definite: eigen = V diag(sqrt(lambda)) (peer: numpy's eigh), not the Cholesky
+    # factor; svd the same product; nothing recorded
+    P = np.array([[4.0, 2.0], [2.0, 3.0]])
+    lam, V = np.linalg.eigh(P)
+    rep = []
+    S = sqrt_factor(P, "eigen", 0, rep)
+    np.testing.assert_allclose(S, V * np.sqrt(lam), rtol=1e-12)
+    assert abs(S[0, 1]) > 0.5  # not lower triangular
+    np.testing.assert_allclose(sqrt_factor(P, "cholesky", 0, rep), np.linalg.cholesky(P))
+    Ssvd = sqrt_factor(P, "svd", 0, rep)
+    np.testing.assert_allclose(Ssvd @ Ssvd.T, P, rtol=1e-12)
+    assert rep == []
+
+
+def test_innovation_inverse_failures_are_named():
+    """The closed-form 1x1 / 2x2 inverses and Gauss-Jordan beyond, their failure codes and the
+    messages they become."""
+    from tmmkit.filters.gaussian import update_error
+    from tmmkit.filters.kernels import small_inverse_into
+
+    def msg(S):
+        S = np.asarray(S, dtype=float)
+        out = np.empty_like(S)
+        code, value = small_inverse_into(S, out)
+        return str(update_error(code, value, 5, "fix")), out
+
+    assert msg([[-1.0]])[0] == "epoch 5: innovation variance of fix is -1.0"
+    assert msg([[1.0, 2.0], [2.0, 1.0]])[0].endswith(
+        "innovation covariance of fix is not positive definite"
+    )
+    assert msg(np.ones((3, 3)))[0].endswith("innovation covariance of fix is singular")
+    for S in (
+        [[4.0]],
+        [[4.0, 1.0], [1.0, 3.0]],
+        [[4.0, 1.0, 0.5], [1.0, 3.0, 0.2], [0.5, 0.2, 2.0]],
+    ):
+        np.testing.assert_allclose(msg(S)[1], np.linalg.inv(S), rtol=1e-12)  # peer: numpy

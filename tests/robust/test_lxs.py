@@ -143,3 +143,39 @@ def test_lts_large_n_is_correct():
     r = lts(A, y)
     assert np.allclose(r.params, beta, atol=0.03)
     assert r.outliers[: m // 5].mean() > 0.99
+
+
+def test_common_weight_and_criterion_without_intercept():
+    rng = np.random.default_rng(4)
+    A = np.column_stack([np.ones(40), rng.normal(size=40)])
+    y = A @ [1.0, 2.0] + 0.1 * rng.normal(size=40)
+    y[:6] += 8.0
+    # a weight common to all observations scales the problem, not the fit (closed form)
+    for f in (lts, lms):
+        a, b = f(A, y, seed=0), f(A, y, weights=np.full(40, 4.0), seed=0)
+        np.testing.assert_allclose(b.params, a.params, rtol=1e-10)
+    # the LMS criterion of fits with no intercept to re-optimise: the h-th smallest squared
+    # residual of each (peer: a full sort)
+    from tmmkit.robust.lxs import lms_criterion
+
+    coef = rng.normal(size=(7, 2))
+    crit, same = lms_criterion(A[:, 1:] * 1.0, y, coef[:, 1:], 23, None)
+    ref = np.sort((y[None, :] - coef[:, 1:] @ A[:, 1:].T) ** 2, axis=1)[:, 22]
+    np.testing.assert_array_equal(crit, ref)
+    np.testing.assert_array_equal(same, coef[:, 1:])
+
+
+def test_integral_float_h_and_an_exact_fit():
+    # h = 30.0 is the integer 30, not a fraction
+    assert resolve_h(30.0, 50, 2) == resolve_h(30, 50, 2) == 30
+    # 30 of 40 points exactly on y = 1 + 2 x: the raw scale is 0, the reweighting keeps exactly
+    # the 30 and the fit is the line to rounding
+    x = np.linspace(0.0, 3.0, 40)
+    A = np.column_stack([np.ones(40), x])
+    y = 1.0 + 2.0 * x
+    bad = np.arange(0, 40, 4)
+    y[bad] += np.linspace(5.0, 14.0, bad.size)
+    for f in (lts, lms):
+        r = f(A, y, seed=0)
+        np.testing.assert_allclose(r.params, [1.0, 2.0], rtol=0, atol=1e-10)
+        np.testing.assert_array_equal(np.flatnonzero(r.weights == 0), bad)
