@@ -120,14 +120,27 @@ class BorderedBanded:
         x2 = self.Sinv @ (r[m:] - self.B.T @ y1)
         return np.concatenate([y1 - self.Y @ x2, x2])
 
+    def _blocks(self) -> tuple[np.ndarray, np.ndarray]:
+        """Diagonal (K, q, q) and upper off-diagonal (K - 1, q, q) blocks of A, in one pass
+        over its non-zeros."""
+        q, K = self.q, self.m // self.q
+        coo = self.A.tocoo()
+        bi, bj = coo.row // q, coo.col // q
+        D = np.zeros((K, q, q))
+        U = np.zeros((max(K - 1, 0), q, q))
+        on = bi == bj
+        np.add.at(D, (bi[on], coo.row[on] % q, coo.col[on] % q), coo.data[on])
+        up = bj == bi + 1
+        np.add.at(U, (bi[up], coo.row[up] % q, coo.col[up] % q), coo.data[up])
+        return D, U
+
     def inverse_blocks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The blocks of N^-1 that a row touching epochs k, k+1 and the border needs:
         diagonal (K, q, q), first off-diagonal Sigma_k,k+1 (K - 1, q, q), epoch-border
         (K, q, g) and border (g, g). Backward recursion of the block tridiagonal inverse
         (Sigma_k,k+1 = -S_k^-1 U_k Sigma_k+1,k+1), plus the border's share Y Sinv Y'."""
-        q, K, A = self.q, self.m // self.q, self.A
-        D = np.stack([A[k * q : (k + 1) * q, k * q : (k + 1) * q].toarray() for k in range(K)])
-        U = [A[k * q : (k + 1) * q, (k + 1) * q : (k + 2) * q].toarray() for k in range(K - 1)]
+        q, K = self.q, self.m // self.q
+        D, U = self._blocks()
         Sinv = np.empty_like(D)
         Sk = D[0]
         for k in range(K):
@@ -183,9 +196,8 @@ class BorderedBanded:
         """Blocks (K, len(idx), len(idx)) of N^-1 for the unknowns ``idx`` of every epoch: the
         backward recursion of the block tridiagonal inverse (S_k forward Schur complements,
         Sigma_k = S_k^-1 + S_k^-1 U_k Sigma_k+1 U_k' S_k^-1), plus the border's share."""
-        q, K, A = self.q, self.m // self.q, self.A
-        D = np.stack([A[k * q : (k + 1) * q, k * q : (k + 1) * q].toarray() for k in range(K)])
-        U = [A[k * q : (k + 1) * q, (k + 1) * q : (k + 2) * q].toarray() for k in range(K - 1)]
+        q, K = self.q, self.m // self.q
+        D, U = self._blocks()
         Sinv = np.empty_like(D)
         Sk = D[0]
         for k in range(K):
