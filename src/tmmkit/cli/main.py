@@ -7,32 +7,85 @@ traceback.
 
 from __future__ import annotations
 
+import importlib
 import os
 import sys
 import warnings
-from importlib.metadata import version
 
 import click
 
-from tmmkit.cli import demo, fuse, photo, robust
+from tmmkit import __version__
 from tmmkit.errors import InputError, NumericalError, TmmkitError
+
+COMMANDS: dict[str, tuple[str, str, str]] = {
+    "demo": (
+        "tmmkit.cli.demo",
+        "demo",
+        "Run the main job on bundled real data and print the tables.",
+    ),
+    "fuse": (
+        "tmmkit.cli.fuse",
+        "fuse",
+        "Fuse GNSS and odometer into a trajectory, evaluate it, write GIS files and a report.",
+    ),
+    "odometer": ("tmmkit.cli.fuse", "odometer", "Odometer tools."),
+    "photo": (
+        "tmmkit.cli.photo",
+        "photo",
+        "Photogrammetry: relative orientation by coplanarity and Gauss-Helmert, tie point "
+        "cleaning.",
+    ),
+    "robust": (
+        "tmmkit.cli.robust",
+        "robust",
+        "Robust estimation and outlier detection on a regression or a geodetic network.",
+    ),
+}
+"""command name -> (module, attribute, short help): a sub-command's module is imported only
+when the command runs or shows its help, so ``tmmkit --help`` and ``--version`` import neither
+numpy nor the numerical code; tests check the short helps against the commands' own."""
+
+
+class LazyGroup(click.Group):
+    """The top-level group: :data:`COMMANDS` listed with their short help, loaded on use."""
+
+    def list_commands(self, ctx):
+        return sorted({*COMMANDS, *self.commands})
+
+    def get_command(self, ctx, name):
+        if name not in self.commands and name in COMMANDS:
+            module, attr, _ = COMMANDS[name]
+            from tmmkit import _jit
+
+            _jit.announce_compilation()
+            self.add_command(getattr(importlib.import_module(module), attr), name)
+        return self.commands.get(name)
+
+    def format_commands(self, ctx, formatter):
+        """click.Group's listing, with the short help of commands not loaded from COMMANDS."""
+        names = [
+            n for n in self.list_commands(ctx) if not getattr(self.commands.get(n), "hidden", 0)
+        ]
+        if not names:
+            return
+        limit = formatter.width - 6 - max(len(n) for n in names)
+        rows = []
+        for name in names:
+            cmd = self.commands.get(name) or click.Command(name, help=COMMANDS[name][2])
+            rows.append((name, cmd.get_short_help_str(limit)))
+        with formatter.section("Commands"):
+            formatter.write_dl(rows)
 
 
 @click.group(
+    cls=LazyGroup,
     context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100},
     epilog="Example: tmmkit demo",
 )
-@click.version_option(version("tmmkit"), prog_name="tmmkit")
+@click.version_option(__version__, prog_name="tmmkit")
 def cli() -> None:
     """Integrated Terrestrial Mobile Mapping: robust estimation, motion models and filters,
     photogrammetry, survey simulation."""
-
-
-cli.add_command(robust.robust)
-cli.add_command(demo.demo)
-cli.add_command(fuse.fuse)
-cli.add_command(fuse.odometer)
-cli.add_command(photo.photo)
 
 
 def error_exit_code(exc: BaseException) -> int:
