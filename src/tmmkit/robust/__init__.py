@@ -57,6 +57,14 @@ def fit(
     return method_function(method)(A, y, weights=weights, **options)
 
 
-from tmmkit.robust.estimator import RobustRegressor  # noqa: E402 (needs fit above)
+def __getattr__(name: str):
+    # RobustRegressor on first use: its module imports scikit-learn (~1.5 s), which the
+    # estimators and the command line do not need
+    if name == "RobustRegressor":
+        from tmmkit.robust.estimator import RobustRegressor
+
+        return RobustRegressor
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = ["METHODS", "RobustRegressor", "RobustResult", "fit", "method_function"]
