@@ -16,13 +16,19 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg as sla
 
 from tmmkit.adjustment.reliability import delta0, mdb, w_test_critical
 from tmmkit.errors import InputError, SingularMatrixError
 
 RCOND_LIMIT = 1e-12
 """Reciprocal condition number below which a normal matrix is called singular."""
+
+
+def _lapack():
+    """scipy.linalg.lapack, imported on first use (importing scipy.linalg takes ~0.5 s)."""
+    from scipy.linalg import lapack
+
+    return lapack
 
 
 def check_design(
@@ -85,16 +91,16 @@ def solve_normal(
     if inverse:
         # LAPACK's triangular inverse: a few microseconds for the small normal matrices, where a
         # triangular solve against the identity wakes OpenBLAS threads (0.1-7 ms on 2 cores)
-        Linv, info = sla.lapack.dtrtri(L, lower=1)
+        Linv, info = _lapack().dtrtri(L, lower=1)
         if info != 0:
             raise SingularMatrixError(f"{what} is singular (triangular factor not invertible)")
         Nsinv = Linv.T @ Linv
         x = (Nsinv @ (rhs / scale)) / scale
         inv = Nsinv / np.outer(d, d)
         return x, 0.5 * (inv + inv.T)
-    z, info = sla.lapack.dtrtrs(L, rhs / scale, lower=1)
+    z, info = _lapack().dtrtrs(L, rhs / scale, lower=1)
     if info == 0:
-        z, info = sla.lapack.dtrtrs(L, z, lower=1, trans=1)
+        z, info = _lapack().dtrtrs(L, z, lower=1, trans=1)
     if info != 0:
         raise SingularMatrixError(f"{what} is singular (triangular factor not invertible)")
     return z / scale, None

@@ -9,7 +9,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy import stats
 
 from tmmkit.errors import InputError
 
@@ -27,6 +26,8 @@ def delta0(alpha: float = 0.001, power: float = 0.80) -> float:
 
     ``delta0(0.001, 0.80)`` = 4.13 (Baarda's classic B-method value).
     """
+    from scipy import stats  # on use: importing scipy.stats takes ~1 s
+
     _check_probability("alpha", alpha)
     _check_probability("power", power)
     return float(stats.norm.ppf(1.0 - alpha / 2.0) + stats.norm.ppf(power))
@@ -40,6 +41,8 @@ def w_test_critical(alpha: float = 0.001, redundancy: int | None = None) -> floa
     same residuals), tau = sqrt(f) t / sqrt(f - 1 + t^2) with t the Student quantile with f - 1
     degrees of freedom (Pope 1976).
     """
+    from scipy import stats
+
     _check_probability("alpha", alpha)
     if redundancy is None:
         return float(stats.norm.ppf(1.0 - alpha / 2.0))

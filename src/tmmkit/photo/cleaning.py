@@ -29,7 +29,6 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
-from scipy import special
 
 from tmmkit.errors import InputError, NumericalError
 from tmmkit.photo.approx import eight_point, essential_candidates
@@ -352,6 +351,8 @@ def fs_envelope(m: np.ndarray, n: int | np.ndarray, level: float) -> np.ndarray:
     2009, order-statistic argument): the (m+1)-th order statistic of n |N(0,1)| at ``level``,
     inflated by the consistency factor of the variance estimated from the m smallest residuals,
     Var(Z | |Z| < a) = 1 - 2 a phi(a) / (2 Phi(a) - 1), a = Phi^-1((1 + m/n)/2)."""
+    from scipy import special  # on use: importing scipy.special takes ~0.4 s
+
     m = np.asarray(m, dtype=float)
     # scipy.special's functions behind scipy.stats' beta.ppf, norm.ppf, norm.pdf and norm.cdf
     q = special.betaincinv(m + 1, n - m, level)
