@@ -8,7 +8,9 @@ model's ``kernel_id``, so that compiled loops (filters, particles) can take any 
 The public vectorised ``model.f(x, dt)`` / ``model.jacobian(x, dt)`` (x of shape (..., n), dt
 a scalar or an array broadcasting against ``x[..., 0]``) are :func:`apply_f` /
 :func:`apply_jacobian`, these loops over the flattened leading axes. The process noise quadrature of :mod:`tmmkit.motion.noise` is here too
-(:func:`quadrature_sum`, :func:`discretise_into`).
+(:func:`quadrature_sum`, :func:`discretise_into`). Calls from Python go through one row loop
+per model (:data:`F_ROWS`, :data:`JACOBIAN_ROWS`, :func:`discretise_model`), so that a command
+compiles only the models it uses; the compiled filter loops use the dispatching ones.
 
 Turning models: x+ + i y+ = x + i y + exp(i theta) (v T E_0(wT) + a T^2 E_1(wT)) with the phase
 integrals of :mod:`tmmkit.motion.special`, branch free through w = 0.
@@ -228,11 +230,81 @@ def _rows(x, dt, n: int):
     return lead, np.ascontiguousarray(x).reshape(-1, n), steps
 
 
+# one row loop per model for the Python-side calls (model.f, model.jacobian, Q(x, dt)): a
+# command compiles only the models it uses (the dispatching loops above compile all four, for
+# the compiled filter loops); the same inlined kernels, so the same numbers
+@jit
+def cv_f_rows(X, dt, out):
+    one = dt.shape[0] == 1
+    for i in range(X.shape[0]):
+        cv_f(X[i], dt[0] if one else dt[i], out[i])
+
+
+@jit
+def ctrv_f_rows(X, dt, out):
+    one = dt.shape[0] == 1
+    for i in range(X.shape[0]):
+        ctrv_f(X[i], dt[0] if one else dt[i], out[i])
+
+
+@jit
+def act_f_rows(X, dt, out):
+    one = dt.shape[0] == 1
+    for i in range(X.shape[0]):
+        act_f(X[i], dt[0] if one else dt[i], out[i])
+
+
+@jit
+def ctra_f_rows(X, dt, out):
+    one = dt.shape[0] == 1
+    for i in range(X.shape[0]):
+        ctra_f(X[i], dt[0] if one else dt[i], out[i])
+
+
+@jit
+def cv_jacobian_rows(X, dt, out):
+    one = dt.shape[0] == 1
+    for i in range(X.shape[0]):
+        cv_jacobian(X[i], dt[0] if one else dt[i], out[i])
+
+
+@jit
+def ctrv_jacobian_rows(X, dt, out):
+    one = dt.shape[0] == 1
+    for i in range(X.shape[0]):
+        ctrv_jacobian(X[i], dt[0] if one else dt[i], out[i])
+
+
+@jit
+def act_jacobian_rows(X, dt, out):
+    one = dt.shape[0] == 1
+    for i in range(X.shape[0]):
+        act_jacobian(X[i], dt[0] if one else dt[i], out[i])
+
+
+@jit
+def ctra_jacobian_rows(X, dt, out):
+    one = dt.shape[0] == 1
+    for i in range(X.shape[0]):
+        ctra_jacobian(X[i], dt[0] if one else dt[i], out[i])
+
+
+F_ROWS = {CV_ID: cv_f_rows, CTRV_ID: ctrv_f_rows, ACT_ID: act_f_rows, CTRA_ID: ctra_f_rows}
+"""Model number -> its compiled ``f`` row loop (as :func:`transition_rows` of that model)."""
+JACOBIAN_ROWS = {
+    CV_ID: cv_jacobian_rows,
+    CTRV_ID: ctrv_jacobian_rows,
+    ACT_ID: act_jacobian_rows,
+    CTRA_ID: ctra_jacobian_rows,
+}
+"""Model number -> its compiled Jacobian row loop (as :func:`jacobian_rows` of that model)."""
+
+
 def apply_f(mid: int, n: int, x, dt) -> np.ndarray:
     """f(x, dt) of model ``mid`` with n states, vectorised over the leading axes of x and dt."""
     lead, X, steps = _rows(x, dt, n)
     out = np.empty_like(X)
-    transition_rows(mid, X, steps, out)
+    F_ROWS[mid](X, steps, out)
     return out.reshape((*lead, n))
 
 
@@ -240,7 +312,7 @@ def apply_jacobian(mid: int, n: int, x, dt) -> np.ndarray:
     """df/dx (..., n, n) of model ``mid``, vectorised like :func:`apply_f`."""
     lead, X, steps = _rows(x, dt, n)
     out = np.empty((X.shape[0], n, n))
-    jacobian_rows(mid, X, steps, out)
+    JACOBIAN_ROWS[mid](X, steps, out)
     return out.reshape((*lead, n, n))
 
 
@@ -294,4 +366,28 @@ def discretise_into(mid, x, dt, G, Q):
             X[g, i] = x[i]
     J = np.empty((s.shape[0], n, n))
     jacobian_rows(mid, X, s, J)
+    quadrature_sum(J, G, GL_WEIGHTS, dt, Q)
+
+
+@jit
+def node_states(x, dt):
+    """The quadrature times s (nodes,) over [0, dt] and x repeated on one row per node."""
+    n = x.shape[0]
+    s = quadrature_nodes(dt)
+    X = np.empty((s.shape[0], n))
+    for g in range(s.shape[0]):
+        for i in range(n):
+            X[g, i] = x[i]
+    return s, X
+
+
+def discretise_model(mid: int, x, dt: float, G, Q) -> None:
+    """:func:`discretise_into` of model ``mid`` through its own Jacobian loop (Python-side
+    calls: compiles only that model); x, G, Q C-contiguous float arrays, dt a float."""
+    if dt == 0.0:
+        Q[:, :] = 0.0
+        return
+    s, X = node_states(x, dt)
+    J = np.empty((s.shape[0], x.shape[0], x.shape[0]))
+    JACOBIAN_ROWS[mid](X, s, J)
     quadrature_sum(J, G, GL_WEIGHTS, dt, Q)

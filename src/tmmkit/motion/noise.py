@@ -5,7 +5,7 @@ G = L Qc L' (Qc: diagonal spectral densities of the noise channels, L: their inp
 linear CV model this is the exact discretisation (Bar-Shalom, Li & Kirubarajan 2001, 6.2.2); for
 the turning models it is the discretisation of the model linearised at the current state. The
 integral is evaluated by 8-point Gauss-Legendre quadrature (exact for CV's polynomial integrand),
-compiled (:func:`tmmkit.motion.kernels.discretise_into`) for the built-in models.
+compiled (:func:`tmmkit.motion.kernels.discretise_model`) for the built-in models.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from tmmkit.motion.kernels import GL_WEIGHTS, discretise_into, quadrature_nodes, quadrature_sum
+from tmmkit.motion.kernels import GL_WEIGHTS, discretise_model, quadrature_nodes, quadrature_sum
 
 if TYPE_CHECKING:
     from tmmkit.motion.base import MotionModel
@@ -28,7 +28,7 @@ def discretise(model: MotionModel, x: np.ndarray, dt: float, G: np.ndarray) -> n
     G = np.ascontiguousarray(G, dtype=float)
     kid = model.compiled_kernel
     if kid is not None:
-        discretise_into(kid, np.ascontiguousarray(x, dtype=float), dt, G, Q)
+        discretise_model(kid, np.ascontiguousarray(x, dtype=float), dt, G, Q)
         return Q
     if dt == 0.0:
         return np.zeros((n, n))
