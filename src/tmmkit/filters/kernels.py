@@ -101,7 +101,7 @@ def cholesky_into(P, L):
 
 
 @jit
-def _all_finite(A):
+def all_finite(A):
     for v in A.ravel():
         if not math.isfinite(v):
             return False
@@ -139,13 +139,13 @@ def sqrt_into(P, method, S):
     if method == SQRT_CHOLESKY:
         if cholesky_into(P, S):
             return SQRT_OK, 0
-        if not _all_finite(P):
+        if not all_finite(P):
             return SQRT_NONFINITE, 0
         Ps = _symmetrised(P)
         if cholesky_into(Ps, S):
             return SQRT_SYMMETRISED, 0
         return SQRT_EIGEN_FALLBACK, eigen_sqrt_into(Ps, S)
-    if not _all_finite(P):
+    if not all_finite(P):
         return SQRT_NONFINITE, 0
     if method == SQRT_SVD:
         U, s, _ = np.linalg.svd(_symmetrised(P))
@@ -274,6 +274,19 @@ def huber_weights_into(nu, S, R, k, max_iter, tol, w):
     return True
 
 
+@jit
+def _below_one(w):
+    """w.min() < 1.0 (False if w has a NaN, as numpy's min), by a loop: np.min costs ~1 s of
+    compilation."""
+    below = False
+    for i in range(w.shape[0]):
+        if w[i] != w[i]:
+            return False
+        if w[i] < 1.0:
+            below = True
+    return below
+
+
 # -- Gaussian filters ----------------------------------------------------------------------------
 @jit
 def gaussian_update(
@@ -316,7 +329,7 @@ def gaussian_update(
             for i in range(m):
                 trace += S[i, i]
             return nis, UPDATED, ERR_HUBER, trace
-        if w.min() < 1.0:
+        if _below_one(w):
             Reff = np.empty((m, m))
             inflate_into(R, w, Reff)
             Su = np.empty((m, m))

@@ -5,7 +5,9 @@ principal-axes sigma points of eq 38 (thesis 3.3.2), the same as the SVD of a sy
 matrix (``svd``). When a Cholesky fails (the thesis's crash: small alpha, few states, P losing
 positive definiteness), :func:`sqrt_factor` symmetrises, retries, and falls back to the eigen
 square root with negative eigenvalues clipped to zero, appending what it did to ``repairs``.
-The algebra is the compiled :func:`tmmkit.filters.kernels.sqrt_into`.
+The algebra is the compiled :func:`tmmkit.filters.kernels.sqrt_into`; :func:`sqrt_factor` calls
+its first step alone when that is all it takes (a Cholesky that succeeds, an eigen square root),
+so that a run compiles the repairs only when it needs them; the results are sqrt_into's.
 """
 
 from __future__ import annotations
@@ -14,12 +16,16 @@ import numpy as np
 
 from tmmkit.errors import InputError, NumericalError
 from tmmkit.filters.kernels import (
+    SQRT_CHOLESKY,
     SQRT_CLIPPED,
+    SQRT_EIGEN,
     SQRT_EIGEN_FALLBACK,
     SQRT_IDS,
     SQRT_NONFINITE,
     SQRT_OK,
     SQRT_SYMMETRISED,
+    all_finite,
+    cholesky_into,
     eigen_sqrt_into,
     sqrt_into,
 )
@@ -74,6 +80,16 @@ def sqrt_factor(P: np.ndarray, method: str, epoch: int, repairs: list) -> np.nda
         raise InputError(f"sqrt: unknown method {method!r}; expected one of {METHODS}")
     P = as_c(P)
     S = np.empty_like(P)
-    code, neg = sqrt_into(P, SQRT_IDS[method], S)
+    mid = SQRT_IDS[method]
+    if mid == SQRT_CHOLESKY and cholesky_into(P, S):  # sqrt_into's first step
+        return S
+    if mid == SQRT_EIGEN:  # sqrt_into's eigen branch
+        if not all_finite(P):
+            code, neg = SQRT_NONFINITE, 0
+        else:
+            neg = eigen_sqrt_into(P, S)
+            code = SQRT_CLIPPED if neg else SQRT_OK
+    else:
+        code, neg = sqrt_into(P, mid, S)
     check_sqrt(code, neg, epoch, repairs)
     return S
