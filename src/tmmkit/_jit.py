@@ -69,15 +69,15 @@ def _make_cache_class():
             return super(caching.UserProvidedCacheLocator, cls).from_function(py_func, py_file)
 
     class Impl(caching.CompileResultCacheImpl):
-        _locator_classes = (
-            caching.UserProvidedCacheLocator,
-            UserCacheLocator,
-            *(
-                c
-                for c in caching.CompileResultCacheImpl._locator_classes
-                if c is not caching.UserProvidedCacheLocator
-            ),
-        )
+        @property
+        def _locator_classes(self):
+            """numba's locators (read when a kernel is defined) with the user folder second,
+            after NUMBA_CACHE_DIR's; none if numba has none."""
+            numba_own = list(caching.CompileResultCacheImpl._locator_classes)
+            if not numba_own:
+                return []
+            first = caching.UserProvidedCacheLocator
+            return [first, UserCacheLocator, *(c for c in numba_own if c is not first)]
 
     class FunctionCache(caching.FunctionCache):
         _impl_class = Impl
