@@ -381,13 +381,64 @@ def node_states(x, dt):
     return s, X
 
 
-def discretise_model(mid: int, x, dt: float, G, Q) -> None:
-    """:func:`discretise_into` of model ``mid`` through its own Jacobian loop (Python-side
-    calls: compiles only that model); x, G, Q C-contiguous float arrays, dt a float."""
+@jit
+def cv_discretise(x, dt, G, Q):
+    """:func:`discretise_into` of CV."""
     if dt == 0.0:
         Q[:, :] = 0.0
         return
     s, X = node_states(x, dt)
     J = np.empty((s.shape[0], x.shape[0], x.shape[0]))
-    JACOBIAN_ROWS[mid](X, s, J)
+    cv_jacobian_rows(X, s, J)
     quadrature_sum(J, G, GL_WEIGHTS, dt, Q)
+
+
+@jit
+def ctrv_discretise(x, dt, G, Q):
+    """:func:`discretise_into` of CTRV."""
+    if dt == 0.0:
+        Q[:, :] = 0.0
+        return
+    s, X = node_states(x, dt)
+    J = np.empty((s.shape[0], x.shape[0], x.shape[0]))
+    ctrv_jacobian_rows(X, s, J)
+    quadrature_sum(J, G, GL_WEIGHTS, dt, Q)
+
+
+@jit
+def act_discretise(x, dt, G, Q):
+    """:func:`discretise_into` of ACT."""
+    if dt == 0.0:
+        Q[:, :] = 0.0
+        return
+    s, X = node_states(x, dt)
+    J = np.empty((s.shape[0], x.shape[0], x.shape[0]))
+    act_jacobian_rows(X, s, J)
+    quadrature_sum(J, G, GL_WEIGHTS, dt, Q)
+
+
+@jit
+def ctra_discretise(x, dt, G, Q):
+    """:func:`discretise_into` of CTRA."""
+    if dt == 0.0:
+        Q[:, :] = 0.0
+        return
+    s, X = node_states(x, dt)
+    J = np.empty((s.shape[0], x.shape[0], x.shape[0]))
+    ctra_jacobian_rows(X, s, J)
+    quadrature_sum(J, G, GL_WEIGHTS, dt, Q)
+
+
+DISCRETISE = {
+    CV_ID: cv_discretise,
+    CTRV_ID: ctrv_discretise,
+    ACT_ID: act_discretise,
+    CTRA_ID: ctra_discretise,
+}
+"""Model number -> its compiled :func:`discretise_into` (through its own Jacobian loop)."""
+
+
+def discretise_model(mid: int, x, dt: float, G, Q) -> None:
+    """:func:`discretise_into` of model ``mid`` for calls from Python: compiles only that model
+    (x, G, Q C-contiguous float arrays, dt a float)."""
+    DISCRETISE[mid](x, dt, G, Q)
