@@ -6,6 +6,7 @@ import click
 from rich.console import Console
 from rich.table import Table
 
+from tmmkit.cli.params import Numbers
 from tmmkit.errors import InputError
 from tmmkit.fusion.config import (
     FILTERS,
@@ -44,28 +45,13 @@ FLAG_KEYS = (
 )
 
 
-def _pair(text: str | None, what: str) -> tuple[float, float] | None:
-    if text is None:
-        return None
-    try:
-        a, b = (float(v) for v in text.split(","))
-    except ValueError:
-        raise InputError(f"{what} expects two numbers separated by a comma, got {text!r}") from None
-    return a, b
-
-
 def build_config(config_file, **flags) -> FusionConfig:
     """The configuration from an optional TOML file and the flags (flags win)."""
     values = {k: flags.get(k) for k in FLAG_KEYS}
-    for key in ("lever_gnss", "lever_odometer", "lever_reference"):
-        values[key] = _pair(flags.get(key), "--" + key.replace("_", "-"))
-    if flags.get("origin"):
-        try:
-            values["origin"] = tuple(float(v) for v in flags["origin"].split(","))
-        except ValueError:
-            raise InputError(f"--origin expects lat,lon,h, got {flags['origin']!r}") from None
+    for key in ("lever_gnss", "lever_odometer", "lever_reference", "origin"):
+        values[key] = flags.get(key)
     if flags.get("outage"):
-        values["outages"] = [_pair(w, "--outage") for w in flags["outage"]]
+        values["outages"] = list(flags["outage"])
     if config_file:
         return load_config(config_file, **values)
     return make_config("options", **values)
@@ -87,7 +73,9 @@ def run_options(f):
             "--crs", help="'local' (default) or an EPSG code (also for e, n CSV columns)."
         ),
         click.option(
-            "--origin", metavar="LAT,LON,H", help="Origin of a 'local' e, n CSV [deg, deg, m]."
+            "--origin",
+            type=Numbers(3, "LAT,LON,H"),
+            help="Origin of a 'local' e, n CSV [deg, deg, m].",
         ),
         click.option(
             "--odometer-gain", type=float, help="Odometer gain [pulses/m] for a pulses column."
@@ -108,14 +96,18 @@ def run_options(f):
             help="Odometer: own epochs (none, default) or resampled to the GNSS epochs.",
         ),
         click.option(
-            "--lever-gnss", metavar="F,L", help="GNSS antenna lever arm, body forward,left [m]."
+            "--lever-gnss",
+            type=Numbers(2, "F,L"),
+            help="GNSS antenna lever arm, body forward,left [m].",
         ),
-        click.option("--lever-odometer", metavar="F,L", help="Odometer lever arm [m]."),
-        click.option("--lever-reference", metavar="F,L", help="Reference point lever arm [m]."),
+        click.option("--lever-odometer", type=Numbers(2, "F,L"), help="Odometer lever arm [m]."),
+        click.option(
+            "--lever-reference", type=Numbers(2, "F,L"), help="Reference point lever arm [m]."
+        ),
         click.option(
             "--outage",
             multiple=True,
-            metavar="T0,T1",
+            type=Numbers(2, "T0,T1", increasing=True),
             help="Remove GNSS in [T0, T1] s (repeatable).",
         ),
         click.option("--simulate-outages", type=int, help="Number of random GNSS outages."),

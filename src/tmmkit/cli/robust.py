@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import inspect
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import click
 import numpy as np
 
+from tmmkit.cli.params import CountOrFraction, Numbers, tuning_value
 from tmmkit.errors import InputError
 from tmmkit.io.atomic import atomic_path, write_json
 from tmmkit.io.tables import read_table
@@ -25,6 +27,7 @@ class Problem:
     names: list[str]
     weights: np.ndarray | None
     source: str
+    """The input file names, for the titles of the tables."""
 
 
 def load_problem(
@@ -62,7 +65,7 @@ def load_problem(
                 raise InputError(f"{sigma}, line {line}: a sigma must be positive")
             w = 1.0 / s**2
         names = tA.columns if tA.header else [f"x{j + 1}" for j in range(tA.data.shape[1])]
-        return Problem(tA.data, ty.data[:, 0], names, w, f"{design} + {obs}")
+        return Problem(tA.data, ty.data[:, 0], names, w, f"{Path(design).name} + {Path(obs).name}")
     t = read_table(data)
     if t.data.shape[1] < 2 and intercept is False:
         raise InputError(f"{data}: needs at least one explanatory column and the response")
@@ -80,7 +83,8 @@ def load_problem(
     if intercept:
         X = np.column_stack([np.ones(len(y)), X])
         names = ["(Intercept)", *names]
-    return Problem(X, y, names, None, str(data))
+    # the file name, not the whole path: a table title must not break inside a long path
+    return Problem(X, y, names, None, Path(data).name)
 
 
 def parse_value(text: str) -> Any:
@@ -120,8 +124,70 @@ def method_options(method: str, given: dict[str, Any]) -> dict[str, Any]:
         if key not in params and not accepts_kwargs:
             valid = ", ".join(k for k in params if k not in ("A", "y", "weights"))
             raise InputError(f"method {method!r} has no option {key!r} (its options: {valid})")
+        if key in params:
+            check_option_type(method, key, value, params[key])
         out[key] = value
     return out
+
+
+def _expected(param: inspect.Parameter) -> set[str]:
+    """The kinds of value a parameter takes, from its annotation (or its default's type)."""
+    ann = param.annotation
+    text = ann if isinstance(ann, str) else getattr(ann, "__name__", str(ann))
+    if param.annotation is inspect.Parameter.empty:
+        d = param.default
+        text = "" if d is None or d is inspect.Parameter.empty else type(d).__name__
+    kinds = set()
+    for word, kind in (("bool", "bool"), ("int", "number"), ("float", "number"), ("str", "text"),
+                       ("Literal", "text"), ("tuple", "numbers"), ("Sequence", "numbers"),
+                       ("list", "numbers"), ("ndarray", "numbers")):
+        if word in text:
+            kinds.add(kind)
+    return kinds
+
+
+def check_option_type(method: str, key: str, value: Any, param: inspect.Parameter) -> None:
+    """Raise :class:`InputError` when ``value`` is not of the kind the option takes."""
+    if key == "tuning":
+        check_tuning(method, value)
+        return
+    kinds = _expected(param)
+    if isinstance(value, bool):
+        kind = "bool"
+    elif isinstance(value, int | float):
+        kind = "number"
+    elif isinstance(value, tuple) and all(
+        isinstance(v, int | float) and not isinstance(v, bool) for v in value
+    ):
+        kind = "numbers"
+    else:
+        kind = "text"
+    if not kinds or kind in kinds or (kind == "number" and "numbers" in kinds):
+        return
+    names = {
+        "bool": "true or false",
+        "number": "a number",
+        "text": "a word",
+        "numbers": "comma-separated numbers",
+    }
+    want = " or ".join(names[k] for k in sorted(kinds))
+    raise InputError(f"method {method!r}: option {key} expects {want}, got {value!r}")
+
+
+def check_tuning(method: str, value: Any) -> None:
+    """hampel takes three tuning constants a, b, c; every other method one."""
+    if isinstance(value, str | bool) or (
+        isinstance(value, tuple) and any(isinstance(v, str | bool) for v in value)
+    ):
+        raise InputError(f"method {method!r}: --tuning expects numbers, got {value!r}")
+    n = len(value) if isinstance(value, tuple) else 1
+    want = 3 if method == "hampel" else 1
+    if n != want:
+        what = "three numbers a,b,c" if want == 3 else "one number"
+        raise InputError(f"method {method!r}: --tuning expects {what}, got {n}")
+    vals = value if isinstance(value, tuple) else (value,)
+    if not all(isinstance(v, int | float) and np.isfinite(v) for v in vals):
+        raise InputError(f"method {method!r}: --tuning expects finite numbers, got {value!r}")
 
 
 def run_method(problem: Problem, method: str, options: dict[str, Any]) -> RobustResult:
@@ -130,13 +196,18 @@ def run_method(problem: Problem, method: str, options: dict[str, Any]) -> Robust
 
 
 def collect_options(
-    tuning: str | None, h: str | None, scale: str | None, seed: int | None, option: tuple[str, ...]
+    tuning: tuple[float, ...] | None,
+    h: int | float | None,
+    scale: str | None,
+    seed: int | None,
+    option: tuple[str, ...],
 ) -> dict[str, Any]:
+    """The method's options from the dedicated flags and the NAME=VALUE pairs of --option."""
     opts: dict[str, Any] = {}
     if tuning is not None:
-        opts["tuning"] = parse_value(tuning)
+        opts["tuning"] = tuning_value(tuning)
     if h is not None:
-        opts["h"] = parse_value(h)
+        opts["h"] = h
     if scale is not None:
         opts["scale"] = scale
     if seed is not None:
@@ -173,10 +244,15 @@ def data_options(f):
 def estimator_options(f):
     decorators = [
         click.option(
-            "--tuning", help="Tuning constant(s): k (huber, mallows), a,b,c (hampel), c (s, mm)."
+            "--tuning",
+            type=Numbers(metavar="K|A,B,C"),
+            help="Tuning constant(s): k (huber, mallows), a,b,c (hampel), c (s, mm).",
         ),
         click.option(
-            "--h", "h", help="LMS/LTS/Forward Search: observations kept (count or fraction)."
+            "--h",
+            "h",
+            type=CountOrFraction(),
+            help="LMS/LTS/Forward Search: observations kept (count or fraction).",
         ),
         click.option(
             "--scale",

@@ -331,6 +331,11 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun
     m = output_model(cfg)
     odo = inputs.odometer
     outages = outage_windows(cfg, fixes.t)
+    if outages.size and outside(fixes.t, outages).sum() < 2:
+        raise InputError(
+            f"outages (--outage): the windows leave fewer than 2 of the {fixes.t.size} GNSS fixes "
+            f"({fixes.t[0]:.3f} .. {fixes.t[-1]:.3f} s); give windows that keep some of the drive"
+        )
     cal = OdometerCorrection(scale=cfg.odometer_scale)
     estimated = None
     if cfg.calibrate and odo is not None:

@@ -11,12 +11,30 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import IO, Any
 
+from tmmkit.errors import InputError
+
+
+def make_folder(folder: str | os.PathLike[str], what: str) -> Path:
+    """Create ``folder`` (and its parents); :class:`InputError` starting with ``what`` when a
+    file stands in the way or the folder cannot be made."""
+    p = Path(folder)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        blocker = next((q for q in (p, *p.parents) if q.exists() and not q.is_dir()), p)
+        raise InputError(f"{what}: {blocker} is a file, not a folder") from None
+    except OSError as e:
+        raise InputError(f"{what}: cannot create the folder {p} ({e.strerror})") from None
+    return p
+
 
 @contextmanager
 def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     """Yield a temporary path in the target's folder; on success rename it to ``path``."""
     target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
+    make_folder(target.parent, f"{target}: cannot write the file")
+    if target.is_dir():
+        raise InputError(f"{target}: is a folder; expected a file name to write")
     fd, tmp = tempfile.mkstemp(
         prefix=f".{target.name}.", suffix=f".tmp{target.suffix}", dir=target.parent
     )
