@@ -141,7 +141,7 @@ class FuseGroup(click.Group):
     """``tmmkit fuse CONFIG.toml`` / ``tmmkit fuse --gnss ...`` run; ``tmmkit fuse compare``."""
 
     def parse_args(self, ctx, args):
-        if args and args[0] not in self.commands and args[0] not in ("-h", "--help"):
+        if not args or (args[0] not in self.commands and args[0] not in ("-h", "--help")):
             args = ["run", *args]
         return super().parse_args(ctx, args)
 
@@ -171,10 +171,14 @@ def fuse() -> None:
 @click.option("--out", type=click.Path(file_okay=False), help="Output folder.")
 def run_cmd(config_file, **flags):
     """Run one configuration (a TOML file and/or flags)."""
-    from tmmkit.fusion.outputs import write_outputs
+    from tmmkit.fusion.outputs import check_output_folder, write_outputs
     from tmmkit.fusion.pipeline import run_fusion
 
+    if config_file is None and flags.get("gnss") is None:
+        raise click.UsageError("missing --gnss FILE (or a CONFIG.toml)", click.get_current_context())
     cfg = build_config(config_file, **flags)
+    if cfg.out is not None:
+        check_output_folder(cfg.out)
     console = make_console()
     with console.status("starting") as status:
         run = run_fusion(cfg, progress=lambda msg: status.update(msg))
@@ -198,7 +202,12 @@ def print_run(console: Console, run) -> None:
         f"{run.info['n_gated']} gated; {run.info['repairs']} numerical repairs; "
         f"{run.info['seconds']:.1f} s"
     )
-    console.print(f"odometer: scale {cal.scale:.5f}, yaw-rate bias {cal.yaw_rate_bias:.3e} rad/s")
+    if run.inputs.odometer is not None:
+        console.print(
+            f"odometer: scale {cal.scale:.5f}, yaw-rate bias {cal.yaw_rate_bias:.3e} rad/s"
+        )
+    else:
+        console.print("odometer: none (GNSS only)")
     tight = run.info.get("tight")
     if tight:
         console.print(
@@ -236,6 +245,8 @@ def compare_cmd(config_file, models, filters, **flags):
     """Run a grid of models x filters and print a Tab 17-19 style table."""
     from tmmkit.fusion.pipeline import run_fusion
 
+    if config_file is None and flags.get("gnss") is None:
+        raise click.UsageError("missing --gnss FILE (or a CONFIG.toml)", click.get_current_context())
     base = build_config(config_file, **flags)
     if base.reference is None:
         raise InputError("fuse compare needs --reference to evaluate against")

@@ -25,7 +25,7 @@ from tmmkit.errors import InputError, NumericalError, TmmkitError
 @click.version_option(version("tmmkit"), prog_name="tmmkit")
 def cli() -> None:
     """Integrated Terrestrial Mobile Mapping: robust estimation, motion models and filters,
-    photogrammetry, survey simulation."""
+    GNSS and odometer fusion, photogrammetry."""
 
 
 cli.add_command(robust.robust)
@@ -33,6 +33,10 @@ cli.add_command(demo.demo)
 cli.add_command(fuse.fuse)
 cli.add_command(fuse.odometer)
 cli.add_command(photo.photo)
+
+
+# click >= 8.2 raises this for a bare group (`tmmkit`, `tmmkit robust`): the help is asked for
+_NO_ARGS_IS_HELP = getattr(click.exceptions, "NoArgsIsHelpError", ())
 
 
 def error_exit_code(exc: BaseException) -> int:
@@ -57,6 +61,9 @@ def main(argv: list[str] | None = None) -> int:
     except click.exceptions.Abort:
         click.echo("aborted", err=True)
         return 130
+    except _NO_ARGS_IS_HELP as e:
+        click.echo(e.format_message())
+        return 0
     except click.UsageError as e:
         where = f"{e.ctx.command_path} --help" if e.ctx is not None else "tmmkit --help"
         click.echo(f"error: {e.format_message()} (see '{where}')", err=True)
@@ -70,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
     except FileNotFoundError as e:
         click.echo(f"error: file not found: {e.filename}", err=True)
         return 2
-    except (PermissionError, IsADirectoryError, NotADirectoryError) as e:
+    except (PermissionError, IsADirectoryError, NotADirectoryError, FileExistsError) as e:
         click.echo(f"error: cannot use {e.filename}: {e.strerror}", err=True)
         return 2
     except KeyboardInterrupt:

@@ -4,10 +4,16 @@ PNG plots and report.html.
 Everything is first written into a staging folder beside DIR and moved into DIR only when all
 of it succeeded, so a failure leaves nothing half-written in DIR (files already there from an
 earlier run are replaced one by one, each atomically).
+
+DIR must be new, empty, or an earlier run's folder: each run lists the files it wrote in
+``.tmmkit-outputs.json``; a rerun removes the earlier run's files that it does not write again
+(a stale ``error.png`` of a run with a reference) and never touches anything else. A non-empty
+folder without that list is refused (not made by tmmkit).
 """
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import tempfile
@@ -15,18 +21,51 @@ from pathlib import Path
 
 import numpy as np
 
+from tmmkit.errors import InputError
 from tmmkit.fusion.evaluate import speed_vs_odometer
 from tmmkit.fusion.pipeline import FusionRun
-from tmmkit.io.atomic import write_json
+from tmmkit.io.atomic import make_folder, write_json
 from tmmkit.io.gis import write_all
 from tmmkit.report.html import build_report
 from tmmkit.report.plots import make_plots
+
+MANIFEST = ".tmmkit-outputs.json"
+"""The list of the files a run wrote into its output folder (what a rerun owns)."""
+
+
+def _owned(out: Path) -> list[str]:
+    """The files an earlier run listed in ``out``'s manifest ([] if none)."""
+    try:
+        doc = json.loads((out / MANIFEST).read_text(encoding="utf-8"))
+        files = doc["files"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return []
+    return [f for f in files if isinstance(f, str) and Path(f).name == f]
+
+
+def check_output_folder(out_dir: str | os.PathLike[str]) -> Path:
+    """The output folder if a run may write into it: new, empty, or an earlier run's (it has the
+    manifest); otherwise :class:`InputError` naming the folder."""
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: is a file; expected an output folder")
+    if out.is_dir() and any(out.iterdir()) and not (out / MANIFEST).is_file():
+        raise InputError(
+            f"--out {out}: the folder is not empty and was not written by tmmkit (no {MANIFEST});"
+            " give a new or empty folder"
+        )
+    return out
 
 
 def _settings(run: FusionRun) -> dict:
     cfg = run.config
     d = {k: (str(v) if isinstance(v, Path) else v) for k, v in cfg.model_dump().items()}
     d["feeding"] = run.info["feeding"]
+    odo = run.inputs.odometer
+    # what was used, not what was configured (None: "automatic"; the odometer of a smartLoc file)
+    d["odometer"] = (odo.source or "given") if odo is not None else "none"
+    tight = run.info.get("tight")
+    d["tight"] = f"yes ({tight['estimator']})" if tight else "no"
     return {k: (", ".join(map(str, v)) if isinstance(v, list | tuple) else v) for k, v in d.items()}
 
 
@@ -53,8 +92,8 @@ def metrics_document(run: FusionRun) -> dict:
 
 def write_outputs(run: FusionRun, out_dir: str | os.PathLike[str]) -> dict[str, Path]:
     """Write every output of ``run`` into ``out_dir`` (see the module docstring)."""
-    out = Path(out_dir)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    out = check_output_folder(out_dir)
+    make_folder(out.parent, f"--out {out}")
     stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
         layers = dict(run.solutions)
@@ -87,12 +126,18 @@ def write_outputs(run: FusionRun, out_dir: str | os.PathLike[str]) -> dict[str, 
             plots=plots,
             tables=tables,
         )
-        out.mkdir(parents=True, exist_ok=True)
+        written = sorted(Path(p).name for p in files.values())
+        write_json(stage / MANIFEST, {"tool": "tmmkit", "files": written})
+        earlier = _owned(out) if out.is_dir() else []
+        make_folder(out, f"--out {out}")
         moved = {}
         for kind, p in files.items():
             dest = out / Path(p).name
             os.replace(p, dest)
             moved[kind] = dest
+        for name in set(earlier) - set(written):
+            (out / name).unlink(missing_ok=True)
+        os.replace(stage / MANIFEST, out / MANIFEST)
         return moved
     finally:
         shutil.rmtree(stage, ignore_errors=True)

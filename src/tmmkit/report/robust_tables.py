@@ -17,6 +17,12 @@ def _console() -> Console:
     return console()
 
 
+def titled(title: str) -> Table:
+    """A table with its title on top, left-aligned; the table is at least as wide as the title
+    so that a short table does not fold its title (a narrow terminal wraps it at spaces)."""
+    return Table(title=title, title_justify="left", min_width=len(title))
+
+
 def _fmt(v: float, digits: int = 6) -> str:
     if v is None or not np.isfinite(v):
         return "-"
@@ -30,7 +36,7 @@ def print_result(
     con = console or _console()
     ex = result.extras
     title = f"{result.method} on {source}: m = {result.residuals.size}, n = {result.params.size}"
-    t = Table(title=title, title_justify="left")
+    t = titled(title)
     t.add_column("parameter")
     t.add_column("estimate", justify="right")
     std = ex.get("std_params")
@@ -57,7 +63,7 @@ def print_result(
     if out.size == 0:
         con.print("outliers: none")
         return
-    o = Table(title=f"outliers: {out.size} of {m} (0-based index)", title_justify="left")
+    o = titled(f"outliers: {out.size} of {m} (0-based index)")
     for col in ("index", "residual", "weight"):
         o.add_column(col, justify="right")
     for i in out[:MAX_ROWS]:
@@ -74,10 +80,9 @@ def _print_reliability(result: RobustResult, con: Console) -> None:
     rows = np.arange(m)
     if m > MAX_ROWS:
         rows = np.sort(np.argsort(-np.abs(w))[:MAX_ROWS])
-    t = Table(
-        title=f"reliability: f = {ex['redundancy']}, {ex['test']} critical |w| = {ex['w_critical']:.3f}, "
-        f"delta0 = {ex['delta0']:.3f}",
-        title_justify="left",
+    t = titled(
+        f"reliability: f = {ex['redundancy']}, {ex['test']} critical |w| = {ex['w_critical']:.3f}, "
+        f"delta0 = {ex['delta0']:.3f}"
     )
     for col in ("obs", "residual", "r_i", "w", "MDB", "rejected"):
         t.add_column(col, justify="right")
@@ -102,7 +107,7 @@ def print_comparison(
 ) -> None:
     """One table, a row per method: parameters, scale, number and indices of the outliers."""
     con = console or _console()
-    t = Table(title=f"robust comparison on {source}", title_justify="left")
+    t = titled(f"robust comparison on {source}")
     t.add_column("method")
     for name in names:
         t.add_column(name, justify="right")
