@@ -66,6 +66,9 @@ def read_gpx(path: str | os.PathLike[str], *, frame: LocalFrame | None = None,
             lon.append(float(el.attrib["lon"]))
         except (KeyError, ValueError):
             raise InputError(f"{where}: point without a valid lat/lon") from None
+        if not (np.isfinite([lat[-1], lon[-1]]).all() and abs(lat[-1]) <= 90
+                and -180 <= lon[-1] <= 360):
+            raise InputError(f"{where}: lat {lat[-1]}, lon {lon[-1]} are not WGS84 degrees")
         if "time" not in child:
             raise InputError(f"{where}: point without <time>")
         try:
@@ -76,6 +79,8 @@ def read_gpx(path: str | os.PathLike[str], *, frame: LocalFrame | None = None,
             h.append(float(child["ele"]) if "ele" in child else np.nan)
         except ValueError:
             raise InputError(f"{where}: bad ele {child['ele']!r}") from None
+        if np.isinf(h[-1]):
+            raise InputError(f"{where}: ele {child['ele']!r} is not finite")
         if k and t[-1] <= t[-2]:
             raise InputError(f"{where}: time {child['time']} does not increase; time stamps "
                              "must go forward")

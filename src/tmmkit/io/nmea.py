@@ -44,9 +44,11 @@ def checksum_ok(sentence: str) -> bool:
 def _deg(value: str, hemi: str, width: int) -> float:
     d = float(value[:width])
     m = float(value[width:])
-    if m >= 60:
-        raise ValueError(f"minutes {m} >= 60")
+    if not (np.isfinite(d) and np.isfinite(m) and 0 <= m < 60):
+        raise ValueError(f"minutes {value[width:]!r} not in [0, 60)")
     out = d + m / 60.0
+    if not 0 <= out <= (90 if width == 2 else 180):
+        raise ValueError(f"{value} is beyond {90 if width == 2 else 180} degrees")
     return -out if hemi in ("S", "W") else out
 
 

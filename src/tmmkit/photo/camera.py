@@ -260,7 +260,9 @@ def read_camera_toml(path: str | Path) -> Camera:
     """Read a camera file (see :data:`EXAMPLE_TOML`); errors name the missing or bad field."""
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as e:
+        raise InputError(f"{path}: not a text file ({e.reason} at byte {e.start})") from None
     except tomllib.TOMLDecodeError as e:
         raise InputError(f"{path}: not a valid TOML file ({e})") from None
     cam = data.get("camera")
@@ -270,24 +272,43 @@ def read_camera_toml(path: str | Path) -> Camera:
 
 
 def camera_from_mapping(cam: dict, source: str = "camera") -> Camera:
-    """Build a camera from the mapping of a [camera] table."""
+    """Build a camera from the mapping of a [camera] table; errors name ``source`` and the field."""
     for key in ("width", "height", "focal_px", "cx", "cy"):
         if key not in cam:
             raise InputError(f"{source}: [camera] is missing the field {key!r}")
-    model = str(cam.get("model", "brown"))
-    dist = dict(cam.get("distortion", {}))
+    model = cam.get("model", "brown")
+    if not isinstance(model, str):
+        raise InputError(f"{source}: [camera] model must be one of {', '.join(MODELS)}, "
+                         f"got {model!r}")
+    table = cam.get("distortion", {})
+    if not isinstance(table, dict):
+        raise InputError(f"{source}: [camera] distortion must be a table of coefficients "
+                         f"(e.g. [camera.distortion] k1 = 0.1), got {table!r}")
+    dist = dict(table)
     for k in (*BROWN_KEYS, "k4"):
         if k in cam:
             dist[k] = cam[k]
+
+    def number(where: str, key: str, v) -> float:
+        if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v):
+            raise InputError(f"{source}: [camera{where}] {key} must be a finite number, got {v!r}")
+        return float(v)
+
+    vals = {k: number("", k, cam[k]) for k in ("width", "height", "focal_px", "cx", "cy")}
+    for k in ("width", "height"):
+        if not (vals[k].is_integer() and 0 < vals[k] < 1e6):
+            raise InputError(f"{source}: [camera] {k} must be a whole number of pixels > 0, "
+                             f"got {cam[k]!r}")
+    dist = {k: number(".distortion", k, v) for k, v in dist.items()}
+    fy = number("", "focal_y_px", cam["focal_y_px"]) if "focal_y_px" in cam else None
+    ps = number("", "pixel_size_mm", cam.get("pixel_size_mm", 0.0))
+    if fy is not None and not fy > 0:
+        raise InputError(f"{source}: [camera] focal_y_px must be positive, got {cam['focal_y_px']!r}")
     try:
-        vals = {k: float(cam[k]) for k in ("width", "height", "focal_px", "cx", "cy")}
-        dist = {k: float(v) for k, v in dist.items()}
-        fy = float(cam["focal_y_px"]) if "focal_y_px" in cam else None
-        ps = float(cam.get("pixel_size_mm", 0.0))
-    except (TypeError, ValueError) as e:
-        raise InputError(f"{source}: a [camera] field is not a number ({e})") from None
-    return Camera(int(vals["width"]), int(vals["height"]), vals["focal_px"], vals["cx"], vals["cy"],
-                  model, dist, focal_y_px=fy, pixel_size_mm=ps)
+        return Camera(int(vals["width"]), int(vals["height"]), vals["focal_px"], vals["cx"],
+                      vals["cy"], model, dist, focal_y_px=fy, pixel_size_mm=ps)
+    except InputError as e:
+        raise InputError(f"{source}: {e}") from None
 
 
 def read_opencv_calibration(path: str | Path, model: str | None = None) -> Camera:
