@@ -74,11 +74,31 @@ def test_json_under_a_file_is_refused_and_nothing_is_written(capsys, tmp_path):
     blocker = tmp_path / "some_file"
     blocker.write_text("not a folder\n")
     target = blocker / "x.json"
-    code, _, err = run(capsys, "robust", "fit", STACKLOSS, "-m", "huber", "--json", target)
+    code, out, err = run(capsys, "robust", "fit", STACKLOSS, "-m", "huber", "--json", target)
     assert code == 2
-    assert one_line(err) == f"error: {target}: cannot write the file: {blocker} is a file, not a folder"
+    assert one_line(err) == (
+        f"error: Invalid value for '--json': cannot write {target}: {blocker} is a file, not a "
+        "folder (see 'tmmkit robust fit --help')"
+    )
+    assert out == ""  # refused before any work
     assert blocker.read_text() == "not a folder\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["some_file"]
+
+
+def test_atomic_writer_under_a_file(tmp_path):
+    from tmmkit.errors import InputError
+    from tmmkit.io.atomic import write_json
+
+    blocker = tmp_path / "some_file"
+    blocker.write_text("x")
+    with pytest.raises(InputError) as e:
+        write_json(blocker / "sub" / "x.json", {})
+    assert str(e.value) == (
+        f"{blocker / 'sub' / 'x.json'}: cannot write the file: {blocker} is a file, not a folder"
+    )
+    with pytest.raises(InputError) as e:
+        write_json(tmp_path, {})
+    assert str(e.value) == f"{tmp_path}: is a folder; expected a file name to write"
 
 
 def test_json_onto_a_folder_is_refused(capsys, tmp_path):

@@ -16,7 +16,12 @@ from tmmkit.cli.main import main
 from tmmkit.fusion.config import make_config
 from tmmkit.fusion.outputs import MANIFEST, _settings
 
-LEVERS = ["--lever-gnss", "{},{}".format(*LEVER_GNSS), "--lever-reference", "{},{}".format(*LEVER_REF)]
+LEVERS = [
+    "--lever-gnss",
+    "{},{}".format(*LEVER_GNSS),
+    "--lever-reference",
+    "{},{}".format(*LEVER_REF),
+]
 
 
 @pytest.fixture(scope="module")
@@ -33,8 +38,18 @@ def run(capsys, *args):
 
 def fuse(capsys, d: Path, out: Path, *extra):
     return run(
-        capsys, "fuse", "--gnss", d / "gnss_ll.csv", "--model", "ctrv", "--filter", "ekf",
-        *LEVERS, "--out", out, *extra,
+        capsys,
+        "fuse",
+        "--gnss",
+        d / "gnss_ll.csv",
+        "--model",
+        "ctrv",
+        "--filter",
+        "ekf",
+        *LEVERS,
+        "--out",
+        out,
+        *extra,
     )
 
 
@@ -106,8 +121,9 @@ def test_settings_show_the_odometer_and_tight_that_were_used():
 def test_settings_of_a_real_run(drive):
     from tmmkit.fusion.pipeline import run_fusion
 
-    cfg = make_config(gnss=drive / "gnss_ll.csv", odometer=drive / "odometer.csv",
-                      model="ctrv", filter="ekf")
+    cfg = make_config(
+        gnss=drive / "gnss_ll.csv", odometer=drive / "odometer.csv", model="ctrv", filter="ekf"
+    )
     s = _settings(run_fusion(cfg))
     assert s["odometer"] == str(drive / "odometer.csv")
     assert s["tight"] == "no"  # positions, not pseudoranges: no tight adjustment

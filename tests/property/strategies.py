@@ -30,16 +30,38 @@ SLOW = settings(FAST, max_examples=2000)
 """The ``slow`` runs' budget per reader."""
 
 NUMBER_TEXT = st.one_of(
-    st.integers(-10**6, 10**6).map(str),
+    st.integers(-(10**6), 10**6).map(str),
     st.floats(allow_nan=True, allow_infinity=True).map(repr),
     st.floats(-1e4, 1e4, allow_nan=False).map(lambda v: f"{v:.3f}"),
-    st.sampled_from(["0", "-0", "1e308", "1e309", "-1e-320", "nan", "inf", "-inf", "NaN", "1_0",
-                     "0x10", "1,5", " 3 ", "+2", ".", "-", "e5", "١٢"]),
+    st.sampled_from(
+        [
+            "0",
+            "-0",
+            "1e308",
+            "1e309",
+            "-1e-320",
+            "nan",
+            "inf",
+            "-inf",
+            "NaN",
+            "1_0",
+            "0x10",
+            "1,5",
+            " 3 ",
+            "+2",
+            ".",
+            "-",
+            "e5",
+            "١٢",
+        ]
+    ),
 )
 """Cells that are numbers, almost numbers or overflow."""
 
 JUNK_TEXT = st.one_of(
-    st.sampled_from(["", " ", "x", "time", '"', '""', "a b", "\t", "#", "*", "$", "<", "é", "\x00"]),
+    st.sampled_from(
+        ["", " ", "x", "time", '"', '""', "a b", "\t", "#", "*", "$", "<", "é", "\x00"]
+    ),
     st.text(max_size=8),
 )
 CELL = st.one_of(NUMBER_TEXT, NUMBER_TEXT, JUNK_TEXT)
@@ -62,15 +84,19 @@ def csv_rows(header: st.SearchStrategy[list[str]], ncol_hint: int = 4) -> st.Sea
     def build(draw):
         head = draw(header)
         n = len(head)
-        rows = draw(st.lists(
-            st.one_of(
-                st.lists(CELL, min_size=n, max_size=n),
-                st.lists(NUMBER_TEXT, min_size=n, max_size=n),
-                st.lists(st.floats(-1e3, 1e3).map(lambda v: f"{v:.4f}"), min_size=n, max_size=n),
-                st.lists(CELL, max_size=ncol_hint + 2),
-            ),
-            max_size=10,
-        ))
+        rows = draw(
+            st.lists(
+                st.one_of(
+                    st.lists(CELL, min_size=n, max_size=n),
+                    st.lists(NUMBER_TEXT, min_size=n, max_size=n),
+                    st.lists(
+                        st.floats(-1e3, 1e3).map(lambda v: f"{v:.4f}"), min_size=n, max_size=n
+                    ),
+                    st.lists(CELL, max_size=ncol_hint + 2),
+                ),
+                max_size=10,
+            )
+        )
         sep = draw(st.sampled_from([",", ",", ", "]))
         return "\n".join(sep.join(r) for r in [head, *rows]) + "\n"
 
@@ -103,8 +129,9 @@ def file_from(content: str | bytes, suffix: str = ".txt") -> Path:
     return p
 
 
-def only_tmmkit_errors(name: str, read: Callable[[Path], Any], content: str | bytes,
-                       suffix: str = ".txt") -> Any:
+def only_tmmkit_errors(
+    name: str, read: Callable[[Path], Any], content: str | bytes, suffix: str = ".txt"
+) -> Any:
     """The property: ``read(file)`` returns, or raises a TmmkitError whose message names the
     file; any other exception fails the test."""
     Counter.hit(name)

@@ -30,8 +30,27 @@ from tmmkit.photo.camera import read_camera_toml
 from tmmkit.photo.tiepoints import read_tiepoints
 
 # ---- CSV tables and tracks ---------------------------------------------------------------
-TRACK_COLUMNS = ["time", "lat", "lon", "h", "e", "n", "u", "x", "y", "z", "sigma_e", "sigma_n",
-                 "speed", "yaw_rate", "pulses", "speed_var", "yaw_rate_var", "Time", "other"]
+TRACK_COLUMNS = [
+    "time",
+    "lat",
+    "lon",
+    "h",
+    "e",
+    "n",
+    "u",
+    "x",
+    "y",
+    "z",
+    "sigma_e",
+    "sigma_n",
+    "speed",
+    "yaw_rate",
+    "pulses",
+    "speed_var",
+    "yaw_rate_var",
+    "Time",
+    "other",
+]
 HEADER = st.one_of(
     st.lists(st.sampled_from(TRACK_COLUMNS), min_size=1, max_size=6, unique=True),
     st.lists(CELL, min_size=1, max_size=5),
@@ -52,8 +71,9 @@ def _track(crs):
 @FAST
 @given(CSV_TEXT, st.booleans())
 def test_csv_table(content, allow_empty):
-    only_tmmkit_errors("CSV table", lambda p: read_table(p, allow_empty=allow_empty), content,
-                       ".csv")
+    only_tmmkit_errors(
+        "CSV table", lambda p: read_table(p, allow_empty=allow_empty), content, ".csv"
+    )
 
 
 @FAST
@@ -73,8 +93,13 @@ def test_odometer_csv(content, gain):
 def smartloc_line(draw):
     tag = draw(st.one_of(st.sampled_from(list(COLUMNS)), st.sampled_from(["odom", "#", "x"])))
     n = draw(st.one_of(st.just(COLUMNS.get(tag, 5) - 1), st.integers(0, 15)))
-    cells = draw(st.lists(st.one_of(NUMBER_TEXT, NUMBER_TEXT,
-                                    st.floats(0.1, 1e7).map(repr)), min_size=n, max_size=n))
+    cells = draw(
+        st.lists(
+            st.one_of(NUMBER_TEXT, NUMBER_TEXT, st.floats(0.1, 1e7).map(repr)),
+            min_size=n,
+            max_size=n,
+        )
+    )
     return " ".join([tag, *cells])
 
 
@@ -101,18 +126,32 @@ def test_smartloc_track_and_odometer(content):
 
 # ---- NMEA ----------------------------------------------------------------------------------
 HHMMSS = st.one_of(
-    st.builds(lambda h, m, s: f"{h:02d}{m:02d}{s:05.2f}", st.integers(0, 25), st.integers(0, 61),
-              st.floats(0, 62)),
+    st.builds(
+        lambda h, m, s: f"{h:02d}{m:02d}{s:05.2f}",
+        st.integers(0, 25),
+        st.integers(0, 61),
+        st.floats(0, 62),
+    ),
     st.sampled_from(["", "1", "ab", "999999", "12", "1234"]),
 )
-LAT = st.one_of(st.builds(lambda d, m: f"{d:02d}{m:07.4f}", st.integers(0, 99),
-                          st.floats(0, 70)), st.sampled_from(["", "x", "5", "1.2.3"]))
-LON = st.one_of(st.builds(lambda d, m: f"{d:03d}{m:07.4f}", st.integers(0, 400),
-                          st.floats(0, 70)), st.sampled_from(["", "x", "5"]))
+LAT = st.one_of(
+    st.builds(lambda d, m: f"{d:02d}{m:07.4f}", st.integers(0, 99), st.floats(0, 70)),
+    st.sampled_from(["", "x", "5", "1.2.3"]),
+)
+LON = st.one_of(
+    st.builds(lambda d, m: f"{d:03d}{m:07.4f}", st.integers(0, 400), st.floats(0, 70)),
+    st.sampled_from(["", "x", "5"]),
+)
 FIELD = st.one_of(NUMBER_TEXT, st.sampled_from(["", "A", "V", "N", "S", "E", "W", "M"]))
-DATE = st.one_of(st.builds(lambda d, m, y: f"{d:02d}{m:02d}{y:02d}", st.integers(0, 35),
-                           st.integers(0, 14), st.integers(0, 99)),
-                 st.sampled_from(["", "x", "0101"]))
+DATE = st.one_of(
+    st.builds(
+        lambda d, m, y: f"{d:02d}{m:02d}{y:02d}",
+        st.integers(0, 35),
+        st.integers(0, 14),
+        st.integers(0, 99),
+    ),
+    st.sampled_from(["", "x", "0101"]),
+)
 
 
 @st.composite
@@ -120,13 +159,36 @@ def nmea_line(draw):
     talker = draw(st.sampled_from(["GP", "GN", "GL", "X"]))
     kind = draw(st.sampled_from(["GGA", "RMC", "GSV", "VTG"]))
     if kind == "GGA":
-        f = [draw(HHMMSS), draw(LAT), draw(st.sampled_from("NSX")), draw(LON),
-             draw(st.sampled_from("EWX")), draw(st.sampled_from(["0", "1", "2", "", "x", "9"])),
-             draw(FIELD), draw(FIELD), draw(FIELD), "M", draw(FIELD), "M", "", ""]
+        f = [
+            draw(HHMMSS),
+            draw(LAT),
+            draw(st.sampled_from("NSX")),
+            draw(LON),
+            draw(st.sampled_from("EWX")),
+            draw(st.sampled_from(["0", "1", "2", "", "x", "9"])),
+            draw(FIELD),
+            draw(FIELD),
+            draw(FIELD),
+            "M",
+            draw(FIELD),
+            "M",
+            "",
+            "",
+        ]
     elif kind == "RMC":
-        f = [draw(HHMMSS), draw(st.sampled_from(["A", "V", ""])), draw(LAT),
-             draw(st.sampled_from("NS")), draw(LON), draw(st.sampled_from("EW")), draw(FIELD),
-             draw(FIELD), draw(DATE), "", ""]
+        f = [
+            draw(HHMMSS),
+            draw(st.sampled_from(["A", "V", ""])),
+            draw(LAT),
+            draw(st.sampled_from("NS")),
+            draw(LON),
+            draw(st.sampled_from("EW")),
+            draw(FIELD),
+            draw(FIELD),
+            draw(DATE),
+            "",
+            "",
+        ]
     else:
         f = draw(st.lists(FIELD, max_size=8))
     f = f[: draw(st.integers(0, len(f)))] if draw(st.integers(0, 9)) == 0 else f
@@ -172,8 +234,10 @@ def gpx_text(draw):
         pts.append(f"<{tag}{attrs}>{kids}</{tag}>")
     root = draw(st.sampled_from(["gpx", "gpx", "kml"]))
     body = "\n".join(pts)
-    text = (f'<?xml version="1.0"?>\n<{root} xmlns="http://www.topografix.com/GPX/1/1">'
-            f"<trk><trkseg>\n{body}\n</trkseg></trk></{root}>\n")
+    text = (
+        f'<?xml version="1.0"?>\n<{root} xmlns="http://www.topografix.com/GPX/1/1">'
+        f"<trk><trkseg>\n{body}\n</trkseg></trk></{root}>\n"
+    )
     if draw(st.integers(0, 9)) == 0:
         text = text[: draw(st.integers(0, len(text)))]
     return text
@@ -199,8 +263,13 @@ def test_detected_track(content):
 @st.composite
 def tiepoint_line(draw):
     n = draw(st.one_of(st.just(10), st.just(10), st.integers(0, 12)))
-    cells = draw(st.lists(st.one_of(NUMBER_TEXT, st.floats(0.01, 2000).map(lambda v: f"{v:.3f}")),
-                          min_size=n, max_size=n))
+    cells = draw(
+        st.lists(
+            st.one_of(NUMBER_TEXT, st.floats(0.01, 2000).map(lambda v: f"{v:.3f}")),
+            min_size=n,
+            max_size=n,
+        )
+    )
     return " ".join(cells)
 
 
@@ -212,18 +281,56 @@ def test_tiepoints(content):
 
 def toml_value():
     return st.one_of(
-        st.integers(-10**20, 10**20).map(str),
+        st.integers(-(10**20), 10**20).map(str),
         st.floats(allow_nan=True, allow_infinity=True).map(
-            lambda v: "nan" if v != v else ("inf" if v == float("inf") else
-                                            "-inf" if v == float("-inf") else repr(v))),
-        st.sampled_from(['"brown"', '"fisheye"', '"x"', "true", "false", "[1, 2]", "[]",
-                         '"12"', "{}", "{ k1 = 0.1 }", "1979-05-27", '"./g.csv"', '["ctrv"]',
-                         "[[1, 2]]", "[[0, 10], [20, 30]]", "[[5, 1]]", "[0.5, 0.1]"]),
+            lambda v: (
+                "nan"
+                if v != v
+                else ("inf" if v == float("inf") else "-inf" if v == float("-inf") else repr(v))
+            )
+        ),
+        st.sampled_from(
+            [
+                '"brown"',
+                '"fisheye"',
+                '"x"',
+                "true",
+                "false",
+                "[1, 2]",
+                "[]",
+                '"12"',
+                "{}",
+                "{ k1 = 0.1 }",
+                "1979-05-27",
+                '"./g.csv"',
+                '["ctrv"]',
+                "[[1, 2]]",
+                "[[0, 10], [20, 30]]",
+                "[[5, 1]]",
+                "[0.5, 0.1]",
+            ]
+        ),
     )
 
 
-CAMERA_KEYS = ["width", "height", "focal_px", "cx", "cy", "model", "focal_y_px", "pixel_size_mm",
-               "k1", "k2", "k3", "k4", "p1", "p2", "distortion", "other"]
+CAMERA_KEYS = [
+    "width",
+    "height",
+    "focal_px",
+    "cx",
+    "cy",
+    "model",
+    "focal_y_px",
+    "pixel_size_mm",
+    "k1",
+    "k2",
+    "k3",
+    "k4",
+    "p1",
+    "p2",
+    "distortion",
+    "other",
+]
 
 
 @st.composite
@@ -237,8 +344,15 @@ def camera_toml(draw):
     text = head + "\n" + "\n".join(f"{k} = {v}" for k, v in kv.items()) + "\n"
     if draw(st.booleans()):
         text += "[camera.distortion]\n" + "\n".join(
-            f"{k} = {draw(toml_value())}" for k in draw(st.lists(
-                st.sampled_from(["k1", "k2", "k3", "k4", "p1", "p2", "q"]), max_size=3, unique=True)))
+            f"{k} = {draw(toml_value())}"
+            for k in draw(
+                st.lists(
+                    st.sampled_from(["k1", "k2", "k3", "k4", "p1", "p2", "q"]),
+                    max_size=3,
+                    unique=True,
+                )
+            )
+        )
     return text
 
 
@@ -255,10 +369,34 @@ def test_camera_toml(content):
     only_tmmkit_errors("camera TOML", read, content, ".toml")
 
 
-FUSION_KEYS = ["gnss", "odometer", "reference", "crs", "origin", "model", "filter", "smooth",
-               "imm_models", "imm_switch", "n_particles", "seed", "gnss_method", "gnss_sigma",
-               "robust_update", "huber_k", "tight", "outages", "simulate_outages", "outage_length",
-               "lever_gnss", "odometer_gain", "resample", "out", "unknown", "fusion"]
+FUSION_KEYS = [
+    "gnss",
+    "odometer",
+    "reference",
+    "crs",
+    "origin",
+    "model",
+    "filter",
+    "smooth",
+    "imm_models",
+    "imm_switch",
+    "n_particles",
+    "seed",
+    "gnss_method",
+    "gnss_sigma",
+    "robust_update",
+    "huber_k",
+    "tight",
+    "outages",
+    "simulate_outages",
+    "outage_length",
+    "lever_gnss",
+    "odometer_gain",
+    "resample",
+    "out",
+    "unknown",
+    "fusion",
+]
 
 
 @st.composite

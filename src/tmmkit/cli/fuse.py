@@ -6,7 +6,7 @@ import click
 from rich.console import Console
 from rich.table import Table
 
-from tmmkit.cli.params import Numbers
+from tmmkit.cli.params import Finite, Numbers
 from tmmkit.errors import InputError
 from tmmkit.fusion.config import (
     FILTERS,
@@ -78,7 +78,9 @@ def run_options(f):
             help="Origin of a 'local' e, n CSV [deg, deg, m].",
         ),
         click.option(
-            "--odometer-gain", type=float, help="Odometer gain [pulses/m] for a pulses column."
+            "--odometer-gain",
+            type=Finite(positive=True),
+            help="Odometer gain [pulses/m] for a pulses column.",
         ),
         click.option(
             "--gnss-method",
@@ -112,7 +114,9 @@ def run_options(f):
         ),
         click.option("--simulate-outages", type=int, help="Number of random GNSS outages."),
         click.option(
-            "--outage-length", type=float, help="Length of each simulated outage [s] (30)."
+            "--outage-length",
+            type=Finite(positive=True),
+            help="Length of each simulated outage [s] (30).",
         ),
         click.option(
             "--calibrate-scale",
@@ -130,7 +134,11 @@ def run_options(f):
             type=click.Choice(TIGHT_ESTIMATORS),
             help="Pseudorange estimator of the tight adjustment (default mixture).",
         ),
-        click.option("--seed", type=int, help="Seed (particle filters, simulated outages)."),
+        click.option(
+            "--seed",
+            type=click.IntRange(min=0),
+            help="Seed (particle filters, simulated outages).",
+        ),
     ]
     for o in reversed(opts):
         f = o(f)
@@ -175,7 +183,9 @@ def run_cmd(config_file, **flags):
     from tmmkit.fusion.pipeline import run_fusion
 
     if config_file is None and flags.get("gnss") is None:
-        raise click.UsageError("missing --gnss FILE (or a CONFIG.toml)", click.get_current_context())
+        raise click.UsageError(
+            "missing --gnss FILE (or a CONFIG.toml)", click.get_current_context()
+        )
     cfg = build_config(config_file, **flags)
     if cfg.out is not None:
         check_output_folder(cfg.out)
@@ -246,7 +256,9 @@ def compare_cmd(config_file, models, filters, **flags):
     from tmmkit.fusion.pipeline import run_fusion
 
     if config_file is None and flags.get("gnss") is None:
-        raise click.UsageError("missing --gnss FILE (or a CONFIG.toml)", click.get_current_context())
+        raise click.UsageError(
+            "missing --gnss FILE (or a CONFIG.toml)", click.get_current_context()
+        )
     base = build_config(config_file, **flags)
     if base.reference is None:
         raise InputError("fuse compare needs --reference to evaluate against")
@@ -305,7 +317,9 @@ def odometer() -> None:
 @click.option(
     "--rev-per-s", required=True, help="Lathe rate of each session [rev/s], comma-separated."
 )
-@click.option("--circumference", required=True, type=float, help="Wheel circumference [m].")
+@click.option(
+    "--circumference", required=True, type=Finite(positive=True), help="Wheel circumference [m]."
+)
 def calibrate_cmd(readings, rev_per_s, circumference):
     """Odometer gain from lathe sessions (thesis Tab 15, eq 16)."""
     from tmmkit.io.odometer import calibrate_odometer

@@ -7,7 +7,8 @@ import math
 import click
 import numpy as np
 
-from tmmkit.errors import InputError
+from tmmkit.cli.params import Finite, output_file
+from tmmkit.errors import InputError, NumericalError
 from tmmkit.io.atomic import write_json
 from tmmkit.photo.camera import EXAMPLE_TOML, read_camera_toml, read_opencv_calibration
 from tmmkit.photo.cleaning import METHODS, clean_tiepoints
@@ -68,14 +69,14 @@ def _nan_to_none(v):
 @click.option(
     "--base",
     "base_length",
-    type=float,
+    type=Finite(nonzero=True),
     default=1.0,
     show_default=True,
     help="Value of the fixed base component (model scale).",
 )
 @click.option(
     "--max-sigma",
-    type=float,
+    type=Finite(positive=True),
     default=None,
     help="Drop tie points with a sigma above this [px] (Fig 77).",
 )
@@ -91,11 +92,18 @@ def _nan_to_none(v):
     help="The file's coordinates are from the frame centre, y up (not pixels from the "
     "top-left corner, y down).",
 )
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the random choices.")
+@click.option(
+    "--seed",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    help="Seed of the random choices.",
+)
 @click.option(
     "--json",
     "json_out",
     type=click.Path(dir_okay=False),
+    callback=output_file,
     default=None,
     help="Write the results as JSON.",
 )
@@ -103,6 +111,7 @@ def _nan_to_none(v):
     "--plot",
     "plot_out",
     type=click.Path(dir_okay=False),
+    callback=output_file,
     default=None,
     help="Write a PNG of both frames' points coloured by class.",
 )
@@ -143,7 +152,10 @@ def relor(
     if centred:
         uv1 = np.column_stack([uv1[:, 0] + cam.width / 2, cam.height / 2 - uv1[:, 1]])
         uv2 = np.column_stack([uv2[:, 0] + cam.width / 2, cam.height / 2 - uv2[:, 1]])
-    xe1, xe2 = cam.pixel_to_image(uv1), cam.pixel_to_image(uv2)
+    try:
+        xe1, xe2 = cam.pixel_to_image(uv1), cam.pixel_to_image(uv2)
+    except NumericalError as e:
+        raise NumericalError(f"{camera_file}: {e}") from None
     if clean == "none":
         from tmmkit.photo.relor import relative_orientation
 

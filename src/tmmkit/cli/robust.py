@@ -10,7 +10,7 @@ from typing import Any
 import click
 import numpy as np
 
-from tmmkit.cli.params import CountOrFraction, Numbers, tuning_value
+from tmmkit.cli.params import CountOrFraction, Numbers, output_file, tuning_value
 from tmmkit.errors import InputError
 from tmmkit.io.atomic import atomic_path, write_json
 from tmmkit.io.tables import read_table
@@ -138,9 +138,17 @@ def _expected(param: inspect.Parameter) -> set[str]:
         d = param.default
         text = "" if d is None or d is inspect.Parameter.empty else type(d).__name__
     kinds = set()
-    for word, kind in (("bool", "bool"), ("int", "number"), ("float", "number"), ("str", "text"),
-                       ("Literal", "text"), ("tuple", "numbers"), ("Sequence", "numbers"),
-                       ("list", "numbers"), ("ndarray", "numbers")):
+    for word, kind in (
+        ("bool", "bool"),
+        ("int", "number"),
+        ("float", "number"),
+        ("str", "text"),
+        ("Literal", "text"),
+        ("tuple", "numbers"),
+        ("Sequence", "numbers"),
+        ("list", "numbers"),
+        ("ndarray", "numbers"),
+    ):
         if word in text:
             kinds.add(kind)
     return kinds
@@ -151,6 +159,12 @@ def check_option_type(method: str, key: str, value: Any, param: inspect.Paramete
     if key == "tuning":
         check_tuning(method, value)
         return
+    if key == "seed" and not (
+        isinstance(value, int) and not isinstance(value, bool) and value >= 0
+    ):
+        raise InputError(
+            f"method {method!r}: option seed expects a whole number >= 0, got {value!r}"
+        )
     kinds = _expected(param)
     if isinstance(value, bool):
         kind = "bool"
@@ -259,7 +273,7 @@ def estimator_options(f):
             type=click.Choice(["mad", "mad0"]),
             help="M-estimators' scale: MAD about the median (eq 3) or about zero (MASS::rlm).",
         ),
-        click.option("--seed", type=int, help="Seed of the random subsets."),
+        click.option("--seed", type=click.IntRange(min=0), help="Seed of the random subsets."),
         click.option(
             "--option",
             "option",
@@ -292,7 +306,11 @@ def robust() -> None:
 )
 @estimator_options
 @click.option(
-    "--json", "json_out", type=click.Path(dir_okay=False), help="Write the result as JSON."
+    "--json",
+    "json_out",
+    type=click.Path(dir_okay=False),
+    callback=output_file,
+    help="Write the result as JSON.",
 )
 def fit(
     data,
@@ -330,9 +348,19 @@ def fit(
 @click.option(
     "--methods", default=",".join(METHODS), show_default=True, help="Comma-separated methods."
 )
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the random subsets.")
 @click.option(
-    "--json", "json_out", type=click.Path(dir_okay=False), help="Write all results as JSON."
+    "--seed",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    help="Seed of the random subsets.",
+)
+@click.option(
+    "--json",
+    "json_out",
+    type=click.Path(dir_okay=False),
+    callback=output_file,
+    help="Write all results as JSON.",
 )
 def compare(data, design, obs, sigma, response, no_intercept, methods, seed, json_out):
     """Run several methods on one dataset and print them side by side."""
@@ -361,10 +389,15 @@ def compare(data, design, obs, sigma, response, no_intercept, methods, seed, jso
 @click.option(
     "--plot",
     type=click.Path(dir_okay=False),
+    callback=output_file,
     help="Draw the monitoring curve with its envelopes (PNG).",
 )
 @click.option(
-    "--json", "json_out", type=click.Path(dir_okay=False), help="Write the result as JSON."
+    "--json",
+    "json_out",
+    type=click.Path(dir_okay=False),
+    callback=output_file,
+    help="Write the result as JSON.",
 )
 def forward_search_cmd(
     data, design, obs, sigma, response, no_intercept, tuning, h, scale, seed, option, plot, json_out

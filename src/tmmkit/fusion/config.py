@@ -55,7 +55,7 @@ class FusionConfig(BaseModel):
         0.02, gt=0, lt=1, description="IMM probability of switching per step."
     )
     n_particles: int = Field(2000, ge=10)
-    seed: int = 0
+    seed: int = Field(0, ge=0, description="Seed of the particle filters and simulated outages.")
 
     gnss_method: Literal[GNSS_METHODS] = "nlos"
     gnss_weighting: Literal[WEIGHTINGS] = "cn0"
@@ -142,6 +142,8 @@ def load_config(path: str | os.PathLike[str], **overrides) -> FusionConfig:
         raise InputError(f"{p}: no such configuration file")
     try:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as e:
+        raise InputError(f"{p}: not a text file ({e.reason} at byte {e.start})") from None
     except tomllib.TOMLDecodeError as e:
         raise InputError(f"{p}: not valid TOML ({e})") from None
     data = data.get("fusion", data)

@@ -110,8 +110,10 @@ def read_smartloc(path: str | os.PathLike[str]) -> SmartLocData:
             if tag == "pseudorange3":
                 for k, what in ((6, "satellite id"), (7, "system")):
                     if not (vals[k].is_integer() and 0 <= vals[k] < 2**31):
-                        raise InputError(f"{p}, line {lineno}: the {what} must be a whole "
-                                         f"number >= 0, got {parts[k + 1]!r}")
+                        raise InputError(
+                            f"{p}, line {lineno}: the {what} must be a whole "
+                            f"number >= 0, got {parts[k + 1]!r}"
+                        )
             rows[tag].append(vals)
     if not any(rows.values()):
         raise InputError(f"{p}: no smartLoc records")

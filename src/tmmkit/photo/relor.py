@@ -255,6 +255,8 @@ def parametrisation_for(
 ) -> Parametrisation:
     """The parametrisation fixing ``fixed_axis`` ("auto": the dominant component of the base b)
     at +-base_length, the sign of b's component."""
+    if not (np.isfinite(base_length) and base_length != 0):
+        raise InputError(f"the fixed base component must be finite and non-zero, got {base_length}")
     k = int(np.argmax(np.abs(b))) if fixed_axis == "auto" else _axis(fixed_axis)
     sgn = 1.0 if b[k] >= 0 else -1.0
     return Parametrisation(model, k, sgn * abs(base_length))
