@@ -203,3 +203,23 @@ def test_relor_refuses_a_plot_under_a_file_before_writing_the_json(
         "(see 'tmmkit photo relor --help')\n"
     )
     assert not js.exists()
+
+
+def test_values_whose_squares_overflow_are_refused(capsys, tmp_path):
+    src = _file(tmp_path, "d.csv", "c0\n0.000\n1e300\n")
+    code = main(["robust", "fit", str(src), "-m", "ls"])
+    assert code == 2
+    assert capsys.readouterr().err == (
+        f"error: {src}, line 3, column 'c0': 1e+300 is too large (|value| > 1e+150 overflows in "
+        "the normal equations); rescale the data\n"
+    )
+
+
+def test_lts_keeping_every_observation_has_the_least_squares_scale():
+    import numpy as np
+
+    from tmmkit.robust.lxs import lts, lts_raw_scale
+
+    assert lts_raw_scale(8.0, 2, 2) == 2.0  # sqrt(8 / 2): c = 1 when h = m
+    r = lts(np.ones((2, 1)), np.zeros(2))
+    assert r.params.tolist() == [0.0] and r.scale == 0.0

@@ -404,3 +404,72 @@ def test_fuse_options_slow(tiny_drive, args):
 @given(robust_args(methods=list(METHODS)))
 def test_robust_fit_options_slow(args):
     run_cli("robust fit (slow)", ["robust", "fit", str(STACKLOSS), *args])
+
+
+# ---- generated data files into the commands -----------------------------------------------
+@st.composite
+def numeric_csv(draw):
+    """A numeric table with a header: few rows and columns, awkward values (huge, tiny, equal)."""
+    ncol = draw(st.integers(1, 4))
+    nrow = draw(st.integers(0, 12))
+    value = st.one_of(
+        st.floats(-1e3, 1e3, allow_nan=False).map(lambda v: f"{v:.3f}"),
+        st.sampled_from(["0", "1", "1e300", "-1e300", "1e-300", "5"]),
+        st.integers(-5, 5).map(str),
+    )
+    head = ",".join(f"c{j}" for j in range(ncol))
+    rows = [",".join(draw(st.lists(value, min_size=ncol, max_size=ncol))) for _ in range(nrow)]
+    return "\n".join([head, *rows]) + "\n"
+
+
+@FAST
+@given(numeric_csv(), st.sampled_from(FAST_METHODS))
+def test_robust_fit_generated_data(content, method):
+    d = _out_dir()
+    try:
+        src = d / "data.csv"
+        src.write_text(content)
+        js = d / "r.json"
+        run_cli(
+            "robust fit (generated data)",
+            ["robust", "fit", str(src), "-m", method, "--json", str(js)],
+            [js],
+        )
+    finally:
+        shutil.rmtree(d)
+
+
+@settings(FAST, max_examples=max(6, FAST.max_examples // 10))
+@given(
+    st.lists(st.one_of(st.sampled_from(["cv", "ctrv"]), WORDS), min_size=1, max_size=2),
+    st.lists(st.one_of(st.just("ekf"), WORDS), min_size=1, max_size=2),
+)
+def test_fuse_compare_options(tiny_drive, models, filters):
+    run_cli(
+        "fuse compare",
+        [
+            "fuse",
+            "compare",
+            "--gnss",
+            str(tiny_drive / "g.csv"),
+            "--reference",
+            str(tiny_drive / "r.csv"),
+            "--models",
+            ",".join(models),
+            "--filters",
+            ",".join(filters),
+        ],
+    )
+
+
+@pytest.mark.slow
+@settings(SLOW, max_examples=500)
+@given(numeric_csv())
+def test_robust_compare_generated_data_slow(content):
+    d = _out_dir()
+    try:
+        src = d / "data.csv"
+        src.write_text(content)
+        run_cli("robust compare (generated data, slow)", ["robust", "compare", str(src)])
+    finally:
+        shutil.rmtree(d)

@@ -17,6 +17,20 @@ from tmmkit.io.tables import read_table
 from tmmkit.report.robust_tables import print_comparison, print_result
 from tmmkit.robust import METHODS, RobustResult, method_function
 
+MAX_ABS = 1e150
+"""Largest magnitude of a value in a linear model's files: its square must not overflow."""
+
+
+def _check_magnitude(table, path: str) -> None:
+    """:class:`InputError` naming the file, line and column of a value beyond :data:`MAX_ABS`."""
+    big = np.argwhere(np.abs(table.data) > MAX_ABS)
+    if big.size:
+        k, j = (int(v) for v in big[0])
+        raise InputError(
+            f"{path}, line {table.lines[k]}, column {table.columns[j]!r}: {table.data[k, j]:g} is "
+            f"too large (|value| > {MAX_ABS:g} overflows in the normal equations); rescale the data"
+        )
+
 
 @dataclass
 class Problem:
@@ -46,6 +60,8 @@ def load_problem(
             raise InputError("give DATA.csv, or both --design A.csv and --obs y.csv")
         tA = read_table(design)
         ty = read_table(obs)
+        _check_magnitude(tA, design)
+        _check_magnitude(ty, obs)
         if ty.data.shape[1] != 1:
             raise InputError(
                 f"{obs}: expected one column of observations, found {ty.data.shape[1]}"
@@ -67,6 +83,7 @@ def load_problem(
         names = tA.columns if tA.header else [f"x{j + 1}" for j in range(tA.data.shape[1])]
         return Problem(tA.data, ty.data[:, 0], names, w, f"{Path(design).name} + {Path(obs).name}")
     t = read_table(data)
+    _check_magnitude(t, data)
     if t.data.shape[1] < 2 and intercept is False:
         raise InputError(f"{data}: needs at least one explanatory column and the response")
     if response is None:

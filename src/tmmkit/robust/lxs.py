@@ -449,6 +449,8 @@ def lms(
 def lts_raw_scale(objective: float, h: int, m: int) -> float:
     """sqrt(objective / h / c), c = 1 - 2 (m/h) q phi(q), q = Phi^-1((h + m)/(2m)) (ltsReg's
     consistency factor for the normal, without its small-sample correction)."""
+    if h >= m:  # every observation kept: q = inf, q phi(q) -> 0, c -> 1 (least squares)
+        return float(np.sqrt(objective / h))
     q = stats.norm.ppf((h + m) / (2.0 * m))
     c = 1.0 - 2.0 * (m / h) * q * stats.norm.pdf(q)
     return float(np.sqrt(objective / h / c))
