@@ -223,3 +223,13 @@ def test_lts_keeping_every_observation_has_the_least_squares_scale():
     assert lts_raw_scale(8.0, 2, 2) == 2.0  # sqrt(8 / 2): c = 1 when h = m
     r = lts(np.ones((2, 1)), np.zeros(2))
     assert r.params.tolist() == [0.0] and r.scale == 0.0
+
+
+def test_mdb_of_an_uncontrolled_observation_with_zero_sigma_is_inf():
+    import numpy as np
+
+    from tmmkit.adjustment.reliability import mdb
+
+    out = mdb(np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.5, 0.0]))
+    assert out[0] == np.inf and out[1] == 0.0 and out[2] == np.inf
+    assert mdb(np.zeros(1), np.zeros(1), variant="thesis", scale=0.0).tolist() == [np.inf]

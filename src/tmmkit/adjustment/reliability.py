@@ -67,12 +67,14 @@ def mdb(
     is offered only to reproduce the thesis. Observations with r_i = 0 are uncontrolled: MDB = inf.
     """
     r = np.asarray(redundancy_numbers, dtype=float)
-    with np.errstate(divide="ignore"):
-        inv_sqrt_r = np.where(r > 1e-12, 1.0 / np.sqrt(np.clip(r, 1e-300, None)), np.inf)
+    controlled = r > 1e-12
+    inv_sqrt_r = 1.0 / np.sqrt(np.where(controlled, r, 1.0))
+    # an uncontrolled observation's MDB is inf even when its sigma is 0 (no 0 * inf = NaN)
     if variant == "standard":
-        return delta0(alpha, power) * np.asarray(sigma_obs, dtype=float) * inv_sqrt_r
+        out = delta0(alpha, power) * np.asarray(sigma_obs, dtype=float) * inv_sqrt_r
+        return np.where(controlled, out, np.inf)
     if variant == "thesis":
         if scale is None:
             raise InputError("the thesis MDB variant needs the scale S (sigma0)")
-        return THESIS_DELTA0 * np.sqrt(scale) * inv_sqrt_r
+        return np.where(controlled, THESIS_DELTA0 * np.sqrt(scale) * inv_sqrt_r, np.inf)
     raise InputError(f"unknown MDB variant {variant!r}; expected 'standard' or 'thesis'")
