@@ -6,6 +6,7 @@ import click
 from rich.console import Console
 from rich.table import Table
 
+from tmmkit.cli.params import Finite, Numbers
 from tmmkit.errors import InputError
 from tmmkit.fusion.config import (
     FILTERS,
@@ -44,28 +45,13 @@ FLAG_KEYS = (
 )
 
 
-def _pair(text: str | None, what: str) -> tuple[float, float] | None:
-    if text is None:
-        return None
-    try:
-        a, b = (float(v) for v in text.split(","))
-    except ValueError:
-        raise InputError(f"{what} expects two numbers separated by a comma, got {text!r}") from None
-    return a, b
-
-
 def build_config(config_file, **flags) -> FusionConfig:
     """The configuration from an optional TOML file and the flags (flags win)."""
     values = {k: flags.get(k) for k in FLAG_KEYS}
-    for key in ("lever_gnss", "lever_odometer", "lever_reference"):
-        values[key] = _pair(flags.get(key), "--" + key.replace("_", "-"))
-    if flags.get("origin"):
-        try:
-            values["origin"] = tuple(float(v) for v in flags["origin"].split(","))
-        except ValueError:
-            raise InputError(f"--origin expects lat,lon,h, got {flags['origin']!r}") from None
+    for key in ("lever_gnss", "lever_odometer", "lever_reference", "origin"):
+        values[key] = flags.get(key)
     if flags.get("outage"):
-        values["outages"] = [_pair(w, "--outage") for w in flags["outage"]]
+        values["outages"] = list(flags["outage"])
     if config_file:
         return load_config(config_file, **values)
     return make_config("options", **values)
@@ -87,10 +73,14 @@ def run_options(f):
             "--crs", help="'local' (default) or an EPSG code (also for e, n CSV columns)."
         ),
         click.option(
-            "--origin", metavar="LAT,LON,H", help="Origin of a 'local' e, n CSV [deg, deg, m]."
+            "--origin",
+            type=Numbers(3, "LAT,LON,H"),
+            help="Origin of a 'local' e, n CSV [deg, deg, m].",
         ),
         click.option(
-            "--odometer-gain", type=float, help="Odometer gain [pulses/m] for a pulses column."
+            "--odometer-gain",
+            type=Finite(positive=True),
+            help="Odometer gain [pulses/m] for a pulses column.",
         ),
         click.option(
             "--gnss-method",
@@ -108,19 +98,25 @@ def run_options(f):
             help="Odometer: own epochs (none, default) or resampled to the GNSS epochs.",
         ),
         click.option(
-            "--lever-gnss", metavar="F,L", help="GNSS antenna lever arm, body forward,left [m]."
+            "--lever-gnss",
+            type=Numbers(2, "F,L"),
+            help="GNSS antenna lever arm, body forward,left [m].",
         ),
-        click.option("--lever-odometer", metavar="F,L", help="Odometer lever arm [m]."),
-        click.option("--lever-reference", metavar="F,L", help="Reference point lever arm [m]."),
+        click.option("--lever-odometer", type=Numbers(2, "F,L"), help="Odometer lever arm [m]."),
+        click.option(
+            "--lever-reference", type=Numbers(2, "F,L"), help="Reference point lever arm [m]."
+        ),
         click.option(
             "--outage",
             multiple=True,
-            metavar="T0,T1",
+            type=Numbers(2, "T0,T1", increasing=True),
             help="Remove GNSS in [T0, T1] s (repeatable).",
         ),
         click.option("--simulate-outages", type=int, help="Number of random GNSS outages."),
         click.option(
-            "--outage-length", type=float, help="Length of each simulated outage [s] (30)."
+            "--outage-length",
+            type=Finite(positive=True),
+            help="Length of each simulated outage [s] (30).",
         ),
         click.option(
             "--calibrate-scale",
@@ -138,7 +134,11 @@ def run_options(f):
             type=click.Choice(TIGHT_ESTIMATORS),
             help="Pseudorange estimator of the tight adjustment (default mixture).",
         ),
-        click.option("--seed", type=int, help="Seed (particle filters, simulated outages)."),
+        click.option(
+            "--seed",
+            type=click.IntRange(min=0),
+            help="Seed (particle filters, simulated outages).",
+        ),
     ]
     for o in reversed(opts):
         f = o(f)
@@ -149,7 +149,7 @@ class FuseGroup(click.Group):
     """``tmmkit fuse CONFIG.toml`` / ``tmmkit fuse --gnss ...`` run; ``tmmkit fuse compare``."""
 
     def parse_args(self, ctx, args):
-        if args and args[0] not in self.commands and args[0] not in ("-h", "--help"):
+        if not args or (args[0] not in self.commands and args[0] not in ("-h", "--help")):
             args = ["run", *args]
         return super().parse_args(ctx, args)
 
@@ -179,10 +179,16 @@ def fuse() -> None:
 @click.option("--out", type=click.Path(file_okay=False), help="Output folder.")
 def run_cmd(config_file, **flags):
     """Run one configuration (a TOML file and/or flags)."""
-    from tmmkit.fusion.outputs import write_outputs
+    from tmmkit.fusion.outputs import check_output_folder, write_outputs
     from tmmkit.fusion.pipeline import run_fusion
 
+    if config_file is None and flags.get("gnss") is None:
+        raise click.UsageError(
+            "missing --gnss FILE (or a CONFIG.toml)", click.get_current_context()
+        )
     cfg = build_config(config_file, **flags)
+    if cfg.out is not None:
+        check_output_folder(cfg.out)
     console = make_console()
     with console.status("starting") as status:
         run = run_fusion(cfg, progress=lambda msg: status.update(msg))
@@ -206,7 +212,12 @@ def print_run(console: Console, run) -> None:
         f"{run.info['n_gated']} gated; {run.info['repairs']} numerical repairs; "
         f"{run.info['seconds']:.1f} s"
     )
-    console.print(f"odometer: scale {cal.scale:.5f}, yaw-rate bias {cal.yaw_rate_bias:.3e} rad/s")
+    if run.inputs.odometer is not None:
+        console.print(
+            f"odometer: scale {cal.scale:.5f}, yaw-rate bias {cal.yaw_rate_bias:.3e} rad/s"
+        )
+    else:
+        console.print("odometer: none (GNSS only)")
     tight = run.info.get("tight")
     if tight:
         console.print(
@@ -244,6 +255,10 @@ def compare_cmd(config_file, models, filters, **flags):
     """Run a grid of models x filters and print a Tab 17-19 style table."""
     from tmmkit.fusion.pipeline import run_fusion
 
+    if config_file is None and flags.get("gnss") is None:
+        raise click.UsageError(
+            "missing --gnss FILE (or a CONFIG.toml)", click.get_current_context()
+        )
     base = build_config(config_file, **flags)
     if base.reference is None:
         raise InputError("fuse compare needs --reference to evaluate against")
@@ -302,7 +317,9 @@ def odometer() -> None:
 @click.option(
     "--rev-per-s", required=True, help="Lathe rate of each session [rev/s], comma-separated."
 )
-@click.option("--circumference", required=True, type=float, help="Wheel circumference [m].")
+@click.option(
+    "--circumference", required=True, type=Finite(positive=True), help="Wheel circumference [m]."
+)
 def calibrate_cmd(readings, rev_per_s, circumference):
     """Odometer gain from lathe sessions (thesis Tab 15, eq 16)."""
     from tmmkit.io.odometer import calibrate_odometer
