@@ -14,8 +14,9 @@ unknowns from the start values 1 and 0, with weak priors). Observation equations
   theta_k+1 - theta_k = W_k - beta T_k, sigmas c_v sigma_speed T_k and c_w sigma_yaw_rate T_k;
   intervals the odometer does not cover (gaps, no yaw rate) get the loose gap sigmas.
 
-Noise from the data: the three variance factors c_fix^2, c_v^2, c_w^2 are estimated by
-Helmert's variance component estimation in Foerstner's iterative form, c_g^2 <- c_g^2
+Noise from the data: variance factors (by default c_fix^2 of the fixes and that of the
+correlated part; c_v^2, c_w^2 of the odometer on request) are estimated by Helmert's variance
+component estimation in Foerstner's iterative form, c_g^2 <- c_g^2
 (v_g' P_g v_g) / r_g, r_g the sum of the redundancy numbers of group g (exact, from the selected
 inverse of the block-tridiagonal normal matrix: :meth:`BorderedBanded.leverages`), alternated
 with the Gauss-Newton iterations until every factor changes by less than ``vce_tol``.
@@ -74,8 +75,12 @@ class BatchSettings:
     """Per-axis fix sigma [m] for every fix; None: the fixes' own (FIX_SIGMA where absent)."""
     estimator: str = "robust"
     """'robust' (Huber, then rejection) or 'ls'."""
-    variance_components: bool = True
-    """Estimate c_fix, c_v, c_w from the data (Helmert VCE); False: all factors 1."""
+    variance_components: tuple[str, ...] = ("fixes", "correlated")
+    """The groups whose variance factors are estimated from the data (Helmert VCE); the
+    others keep factor 1 (their a priori sigmas); () estimates none. The odometer's own
+    factors are left out by default: on simulated drives estimating them gave 0.54-0.74 of the
+    fixes' RMSE against 0.37-0.57 without (an odometer that absorbs correlated fix errors
+    looks noisy), and on the Berlin drive they diverged (docs/fusion.md)."""
     use_speed: bool = True
     use_yaw_rate: bool = True
     max_gap: float = _TIGHT.max_gap
@@ -252,13 +257,16 @@ def batch_adjustment(
     lever_gnss: tuple[float, float] = (0.0, 0.0),
     lever_odometer: tuple[float, float] = (0.0, 0.0),
     heading0: np.ndarray | None = None,
+    start: Trajectory | None = None,
 ) -> BatchResult:
     """Adjust the fixes and the odometer of a whole drive together (module docstring).
 
     ``fixes``: positions (with sigma_e, sigma_n where the receiver gives them) at the GNSS
     epochs, in a local or projected frame; ``odo``: raw odometer (speed [m/s], optional yaw rate
     [rad/s]) or None; ``scale0``, ``bias0``: start values of the odometer scale and the yaw-rate
-    bias; ``heading0``: start headings (E,) [rad] (default: from the fixes' track).
+    bias; ``heading0``: start headings (E,) [rad] (default: from the fixes' track);
+    ``start``: a trajectory in the fixes' frame with heading (e.g. the smoothed filter
+    solution) giving start positions and headings at the fixes' epochs instead.
     The result's trajectory is in ``fixes.frame``, at the epochs of the fixes.
     """
     cfg = settings or BatchSettings()
@@ -275,6 +283,10 @@ def batch_adjustment(
     else:
         D = W = np.zeros(t.size - 1)
         cov_v = cov_w = np.zeros(t.size - 1, dtype=bool)
+    if start is not None:
+        if start.heading is None:
+            raise InputError("batch adjustment: the start trajectory needs a heading")
+        heading0 = wrap(np.interp(t, start.t, np.unwrap(start.heading)))
     if heading0 is None:
         if cov_v.any():
             along = np.concatenate([[0.0], np.cumsum(np.where(cov_v, np.abs(D), 0.0))])
@@ -291,6 +303,8 @@ def batch_adjustment(
                tuple(float(v) for v in lever_gnss), cfg, float(scale0), float(bias0), h0)
     x = np.zeros(g.n)
     x[g.col(0)], x[g.col(1)], x[g.col(2)] = fixes.e, fixes.n, h0
+    if start is not None:
+        x[g.col(0)], x[g.col(1)] = np.interp(t, start.t, start.e), np.interp(t, start.t, start.n)
     x[g.iscale], x[g.ibias] = scale0, bias0
     # continuation: the fixes place the trajectory (odometer loose), then every group starts
     # from its a priori sigma, so that the robust weights judge the fixes against the odometer
@@ -312,7 +326,7 @@ def batch_adjustment(
             for j in range(3):
                 x2[g2.col(j)] = x[g.col(j)]
             x2[g2.iscale], x2[g2.ibias] = x[g.iscale], x[g.ibias]
-            c2 = {**c, "fixes": 1.0, "correlated": 1.0} if cfg.variance_components else c
+            c2 = {**c, "fixes": 1.0, "correlated": 1.0}
             x, c, wf, it2, converged, redundancy = _adjust(g2, x2, c2, wf, cfg)
             g, it = g2, it + it2
     res = _result(g, x, wf, c, redundancy, fixes, it, converged)
@@ -342,7 +356,7 @@ def _adjust(g: _Graph, x, c, wf, cfg) -> tuple:
             for name in names:
                 rows = groups[name]
                 redundancy[name] = float(r[rows].sum())
-                if not (vce and cfg.variance_components) or redundancy[name] < 1.0:
+                if not vce or name not in cfg.variance_components or redundancy[name] < 1.0:
                     continue
                 ratio = float(fw[rows] @ fw[rows]) / redundancy[name]
                 c_new = c[name] * np.sqrt(ratio)
@@ -372,11 +386,14 @@ STRUCTURE_TAUS = np.geomspace(0.5, 600.0, 49)
 def fix_error_structure(g: _Graph, x: np.ndarray, wf: np.ndarray) -> dict:
     """White and time-correlated parts of the fix error from the data (no reference).
 
-    Over L epochs the fixes' displacement minus the odometer's (s D u(phi), at the adjusted
-    headings, plus the change of the lever offset) has, per axis, the variance
-    V(Delta) = 2 sigma_w^2 + 2 sigma_c^2 (1 - exp(-Delta / tau)) + a Delta + b Delta^2 for a
-    white error sigma_w, a first-order Gauss-Markov error (sigma_c, tau) and the odometer's
-    random walk and heading drift (a, b >= 0). V is measured robustly (MAD of both axes) at
+    Over L epochs the fixes' displacement minus the odometer's (s D u(phi), the headings
+    integrated from the yaw rate from the adjusted heading at the window's start -- or the
+    adjusted headings where there is no yaw rate --, plus the change of the lever offset)
+    has, per axis, the variance
+    V(Delta) = 2 sigma_w^2 + 2 sigma_c^2 (1 - exp(-Delta / tau)) + a Delta + b Delta^2
+    + c Delta^3 for a white error sigma_w, a first-order Gauss-Markov error (sigma_c, tau) and
+    the odometer's speed random walk, start-heading error and heading random walk
+    (a, b, c >= 0). V is measured robustly (MAD of both axes) at
     geometrically spaced lags up to STRUCTURE_MAX_LAG and fitted by non-negative least squares
     (relative residuals) for every tau of STRUCTURE_TAUS; the best tau wins. The correlated
     part is ``significant`` when sigma_c > 0.3 sigma_w and tau is above twice the fix interval.
@@ -384,10 +401,34 @@ def fix_error_structure(g: _Graph, x: np.ndarray, wf: np.ndarray) -> dict:
     from scipy.optimize import nnls
 
     th = x[g.col(2)]
-    phi = th[:-1] + 0.5 * (g.W - x[g.ibias] * g.T)
-    step = x[g.iscale] * g.D[:, None] * np.column_stack([np.cos(phi), np.sin(phi)])
     de, dn = lever_offset(th, g.lever)
-    P = np.vstack([[0.0, 0.0], np.cumsum(step, axis=0)]) + np.column_stack([de, dn])
+    lever = np.column_stack([de, dn])
+    s_ = x[g.iscale]
+    if g.cov_w.all():
+        # headings inside a window from the odometer's yaw rate, from the adjusted heading at
+        # its start: the adjusted headings elsewhere follow the fixes' errors and would hide
+        # part of them. Delta_k0,k1 = R(theta_k0 - Theta_k0) (C_k1 - C_k0), Theta the
+        # integrated yaw rate, C the cumulated s D u(Theta + dTheta / 2).
+        dth = g.W - x[g.ibias] * g.T
+        Theta = np.r_[0.0, np.cumsum(dth)]
+        mid = Theta[:-1] + 0.5 * dth
+        C = np.vstack([[0.0, 0.0], np.cumsum(s_ * g.D[:, None] * np.column_stack(
+            [np.cos(mid), np.sin(mid)]), axis=0)])
+        alpha = th - Theta
+
+        def odo_disp(k0, k1):
+            d = C[k1] - C[k0]
+            ca, sa = np.cos(alpha[k0]), np.sin(alpha[k0])
+            rot = np.column_stack([ca * d[:, 0] - sa * d[:, 1], sa * d[:, 0] + ca * d[:, 1]])
+            return rot + lever[k1] - lever[k0]
+    else:  # no yaw rate: the adjusted headings
+        phi = th[:-1] + 0.5 * (g.W - x[g.ibias] * g.T)
+        step = s_ * g.D[:, None] * np.column_stack([np.cos(phi), np.sin(phi)])
+        P = np.vstack([[0.0, 0.0], np.cumsum(step, axis=0)]) + lever
+
+        def odo_disp(k0, k1):
+            return P[k1] - P[k0]
+
     t = np.r_[0.0, np.cumsum(g.T)]
     bad = np.r_[0, np.cumsum(~g.cov_v)]  # intervals without odometer before each epoch
     good = wf >= 0.5
@@ -400,7 +441,7 @@ def fix_error_structure(g: _Graph, x: np.ndarray, wf: np.ndarray) -> dict:
         ok = (bad[k1] == bad[k0]) & good[k0] & good[k1]
         if ok.sum() < 20:
             continue
-        d = (g.z[k1] - g.z[k0]) - (P[k1] - P[k0])
+        d = (g.z[k1] - g.z[k0]) - odo_disp(k0, k1)
         d = d[ok].ravel()
         V.append((1.4826 * np.median(np.abs(d - np.median(d)))) ** 2)
         D_s.append(float(np.median(t[k1] - t[k0])))
@@ -412,14 +453,16 @@ def fix_error_structure(g: _Graph, x: np.ndarray, wf: np.ndarray) -> dict:
                 "sigma_correlated": 0.0, "tau": float("nan")}
     best = None
     for tau in STRUCTURE_TAUS:
-        M = np.column_stack([2 * np.ones_like(D_s), 2 * (1 - np.exp(-D_s / tau)), D_s, D_s**2])
+        M = np.column_stack([2 * np.ones_like(D_s), 2 * (1 - np.exp(-D_s / tau)), D_s, D_s**2,
+                             D_s**3])
         coef, res = nnls(M / V[:, None], np.ones_like(V))
         if best is None or res < best[0]:
             best = (res, tau, coef)
     _, tau, coef = best
     sw, sc = float(np.sqrt(coef[0])), float(np.sqrt(coef[1]))
     return {**out, "sigma_white": sw, "sigma_correlated": sc, "tau": float(tau),
-            "odometer_walk": float(coef[2]), "heading_drift": float(coef[3]),
+            "odometer_walk": float(coef[2]), "heading_offset": float(coef[3]),
+            "heading_walk": float(coef[4]),
             "significant": bool(sc > 0.3 * sw and tau > 2 * dt)}
 
 
