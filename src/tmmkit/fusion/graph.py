@@ -193,26 +193,10 @@ class BorderedBanded:
         return np.einsum("ri,rij,rj->r", Jl, Sig[base], Jl)
 
     def block_covariances(self, idx: list[int]) -> np.ndarray:
-        """Blocks (K, len(idx), len(idx)) of N^-1 for the unknowns ``idx`` of every epoch: the
-        backward recursion of the block tridiagonal inverse (S_k forward Schur complements,
-        Sigma_k = S_k^-1 + S_k^-1 U_k Sigma_k+1 U_k' S_k^-1), plus the border's share."""
-        q, K = self.q, self.m // self.q
-        D, U = self._blocks()
-        Sinv = np.empty_like(D)
-        Sk = D[0]
-        for k in range(K):
-            if k:
-                Sk = D[k] - U[k - 1].T @ Sinv[k - 1] @ U[k - 1]
-            Sinv[k] = np.linalg.inv(Sk)
-        out = np.empty((K, len(idx), len(idx)))
-        Sig = Sinv[K - 1]
-        out[K - 1] = Sig[np.ix_(idx, idx)]
-        for k in range(K - 2, -1, -1):
-            G = Sinv[k] @ U[k]
-            Sig = Sinv[k] + G @ Sig @ G.T
-            out[k] = Sig[np.ix_(idx, idx)]
-        Yk = self.Y.reshape(K, q, -1)[:, idx, :]
-        return out + np.einsum("kig,gh,kjh->kij", Yk, self.Sinv, Yk)
+        """Blocks (K, len(idx), len(idx)) of N^-1 for the unknowns ``idx`` of every epoch (the
+        diagonal blocks of :meth:`inverse_blocks`, border share included)."""
+        diag = self.inverse_blocks()[0]
+        return diag[:, idx][:, :, idx]
 
 
 @dataclass
