@@ -139,3 +139,20 @@ def test_tied_optima_do_not_depend_on_the_row_order():
         r = mcd(A[perm])
         np.testing.assert_allclose(r.distances, base.distances[perm], rtol=1e-12)
         np.testing.assert_allclose(r.covariance, base.covariance, rtol=1e-12, atol=1e-15)
+
+
+def test_subnormal_entries_are_rounding_dust_not_an_internal_error():
+    # found by generated data: a 1e-300 entry made LAPACK's eigensolver fail to converge
+    # ("Eigenvalues did not converge") inside the MCD of Mallows-MCD
+    from tmmkit.errors import TmmkitError
+    from tmmkit.robust import fit
+
+    X = np.array([[1.0, 1.0, 1.0], [0.0, 0.0, 1.0], [1.0, 1.0, 0.0], [1.0, 1e-300, 1.0],
+                  [0.0, 0.0, 0.0]])
+    A = np.column_stack([np.ones(5), X])
+    y = np.array([0.3, -1.2, 0.8, 0.1, 2.0])
+    try:
+        r = fit(A, y, "mallows-mcd")
+    except TmmkitError:
+        return  # a reported exact fit / singular covariance is an acceptable answer
+    assert np.all(np.isfinite(r.params))

@@ -54,6 +54,9 @@ EXACT_FIT_RCOND = 1e-12
 the subset is called an exact fit (points on a hyperplane)."""
 
 
+TINY_ENTRY = 1e-150
+"""Covariance entries below this fraction of the largest are rounding dust (flushed to 0)."""
+
 TIE_LOGDET = 1e-9
 """Subsets whose log det exceeds the smallest by at most this much tie with it (rounding)."""
 
@@ -62,8 +65,22 @@ EXHAUSTIVE_SUBSETS = 5_000
 
 
 def _logdet(S: np.ndarray) -> np.ndarray:
-    """Batched log det of covariances; -inf where (numerically) singular."""
-    ev = np.linalg.eigvalsh(S)
+    """Batched log det of covariances; -inf where (numerically) singular. Entries below
+    TINY_ENTRY of the largest are flushed to 0 first (subnormal products make LAPACK's
+    eigensolver fail to converge), and a matrix LAPACK cannot diagonalise counts as singular."""
+    scale = np.max(np.abs(S), axis=(-2, -1), keepdims=True)
+    S = np.where(np.abs(S) <= TINY_ENTRY * scale, 0.0, S)
+    try:
+        ev = np.linalg.eigvalsh(S)
+    except np.linalg.LinAlgError:
+        flat = S.reshape(-1, *S.shape[-2:])
+        ev = np.empty(flat.shape[:2])
+        for k, M in enumerate(flat):
+            try:
+                ev[k] = np.linalg.eigvalsh(M)
+            except np.linalg.LinAlgError:
+                ev[k] = 0.0  # singular
+        ev = ev.reshape(S.shape[:-1])
     ok = ev[..., 0] > EXACT_FIT_RCOND * np.maximum(ev[..., -1], 1e-300)
     with np.errstate(divide="ignore", invalid="ignore"):
         ld = np.log(np.where(ok[..., None], ev, 1.0)).sum(axis=-1)
