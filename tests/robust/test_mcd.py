@@ -144,15 +144,15 @@ def test_tied_optima_do_not_depend_on_the_row_order():
 def test_subnormal_entries_are_rounding_dust_not_an_internal_error():
     # found by generated data: a 1e-300 entry made LAPACK's eigensolver fail to converge
     # ("Eigenvalues did not converge") inside the MCD of Mallows-MCD
-    from tmmkit.errors import TmmkitError
     from tmmkit.robust import fit
 
     X = np.array([[1.0, 1.0, 1.0], [0.0, 0.0, 1.0], [1.0, 1.0, 0.0], [1.0, 1e-300, 1.0],
                   [0.0, 0.0, 0.0]])
     A = np.column_stack([np.ones(5), X])
     y = np.array([0.3, -1.2, 0.8, 0.1, 2.0])
-    try:
-        r = fit(A, y, "mallows-mcd")
-    except TmmkitError:
-        return  # a reported exact fit / singular covariance is an acceptable answer
-    assert np.all(np.isfinite(r.params))
+    # the points are in general position (covariance eigenvalues 0.062, 0.258, 0.4): the MAD of
+    # the 1e-300 column is rounding-level and the column is scaled by its std instead
+    r = fit(A, y, "mallows-mcd")
+    assert np.all(np.isfinite(r.params)) and np.all(np.isfinite(r.extras["robust_distances"]))
+    ref = mcd(np.where(X < 1e-200, 0.0, X))  # the same points with the dust removed
+    np.testing.assert_allclose(mcd(X).distances, ref.distances, rtol=1e-9)

@@ -251,7 +251,8 @@ def mcd(
     # standardise the columns (robustly) so the exact-fit threshold does not depend on units
     centre = np.median(X, axis=0)
     spread = np.median(np.abs(X - centre), axis=0)
-    spread = np.where(spread > 0, spread, X.std(axis=0))
+    # a MAD at rounding level of the column's size (a mostly constant column) scales by the std
+    spread = np.where(spread > 1e-12 * np.max(np.abs(X - centre), axis=0), spread, X.std(axis=0))
     if np.any(spread == 0):
         raise SingularMatrixError("MCD: a variable is constant (exact fit)")
     Z = (X - centre) / spread
