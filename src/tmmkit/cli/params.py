@@ -114,6 +114,13 @@ def output_file(ctx: click.Context, param: click.Parameter, value: str | None) -
     return value
 
 
+def output_option(flag: str, dest: str, help_text: str):
+    """The one definition of an output file option (``--json``, ``--plot``): a file path,
+    checked by :func:`output_file` before any work."""
+    return click.option(flag, dest, type=click.Path(dir_okay=False), callback=output_file,
+                        default=None, help=help_text)
+
+
 class Finite(click.ParamType):
     """A finite number; ``positive``: > 0; ``nonzero``: not 0."""
 

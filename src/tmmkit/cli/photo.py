@@ -7,7 +7,7 @@ import math
 import click
 import numpy as np
 
-from tmmkit.cli.params import Finite, output_file
+from tmmkit.cli.params import Finite, output_option
 from tmmkit.errors import InputError, NumericalError
 from tmmkit.io.atomic import write_json
 from tmmkit.photo.camera import EXAMPLE_TOML, read_camera_toml, read_opencv_calibration
@@ -99,22 +99,8 @@ def _nan_to_none(v):
     show_default=True,
     help="Seed of the random choices.",
 )
-@click.option(
-    "--json",
-    "json_out",
-    type=click.Path(dir_okay=False),
-    callback=output_file,
-    default=None,
-    help="Write the results as JSON.",
-)
-@click.option(
-    "--plot",
-    "plot_out",
-    type=click.Path(dir_okay=False),
-    callback=output_file,
-    default=None,
-    help="Write a PNG of both frames' points coloured by class.",
-)
+@output_option("--json", "json_out", "Write the results as JSON.")
+@output_option("--plot", "plot_out", "Write a PNG of both frames' points coloured by class.")
 def relor(
     tiepoints,
     camera_file,

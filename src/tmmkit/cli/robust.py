@@ -10,7 +10,7 @@ from typing import Any
 import click
 import numpy as np
 
-from tmmkit.cli.params import CountOrFraction, Numbers, output_file, tuning_value
+from tmmkit.cli.params import CountOrFraction, Numbers, output_option, tuning_value
 from tmmkit.errors import InputError
 from tmmkit.io.atomic import atomic_path, write_json
 from tmmkit.io.tables import read_table
@@ -324,13 +324,7 @@ def robust() -> None:
     help=f"Estimator: {', '.join(METHODS)}.",
 )
 @estimator_options
-@click.option(
-    "--json",
-    "json_out",
-    type=click.Path(dir_okay=False),
-    callback=output_file,
-    help="Write the result as JSON.",
-)
+@output_option("--json", "json_out", "Write the result as JSON.")
 def fit(
     data,
     design,
@@ -374,13 +368,7 @@ def fit(
     show_default=True,
     help="Seed of the random subsets.",
 )
-@click.option(
-    "--json",
-    "json_out",
-    type=click.Path(dir_okay=False),
-    callback=output_file,
-    help="Write all results as JSON.",
-)
+@output_option("--json", "json_out", "Write all results as JSON.")
 def compare(data, design, obs, sigma, response, no_intercept, methods, seed, json_out):
     """Run several methods on one dataset and print them side by side."""
     problem = load_problem(
@@ -405,19 +393,8 @@ def compare(data, design, obs, sigma, response, no_intercept, methods, seed, jso
 )
 @data_options
 @estimator_options
-@click.option(
-    "--plot",
-    type=click.Path(dir_okay=False),
-    callback=output_file,
-    help="Draw the monitoring curve with its envelopes (PNG).",
-)
-@click.option(
-    "--json",
-    "json_out",
-    type=click.Path(dir_okay=False),
-    callback=output_file,
-    help="Write the result as JSON.",
-)
+@output_option("--plot", "plot", "Draw the monitoring curve with its envelopes (PNG).")
+@output_option("--json", "json_out", "Write the result as JSON.")
 def forward_search_cmd(
     data, design, obs, sigma, response, no_intercept, tuning, h, scale, seed, option, plot, json_out
 ):
