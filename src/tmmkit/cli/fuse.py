@@ -158,9 +158,11 @@ class FuseGroup(click.Group):
     cls=FuseGroup,
     epilog=(
         "Examples:\n\n\b\n"
-        "  tmmkit fuse --gnss Berlin_Input.txt --reference Berlin_GT.txt --out run1\n"
-        "  tmmkit fuse run.toml --filter ekf\n"
-        "  tmmkit fuse compare --gnss Berlin_Input.txt --reference Berlin_GT.txt\n"
+        "  tmmkit fuse --gnss src/tmmkit/data/berlin/Berlin_Potsdamer_Platz_Input.txt \\\n"
+        "      --reference src/tmmkit/data/berlin/Berlin_Potsdamer_Platz_GT.txt --out run1\n"
+        "  tmmkit fuse examples/fuse/berlin.toml --filter ekf --out run2\n"
+        "  tmmkit fuse compare --gnss src/tmmkit/data/berlin/Berlin_Potsdamer_Platz_Input.txt \\\n"
+        "      --reference src/tmmkit/data/berlin/Berlin_Potsdamer_Platz_GT.txt\n"
     ),
 )
 def fuse() -> None:
@@ -169,7 +171,7 @@ def fuse() -> None:
 
 @fuse.command(
     "run",
-    epilog="Example:\n\n\b\n  tmmkit fuse --gnss Berlin_Input.txt --reference Berlin_GT.txt --out run1\n",
+    epilog="Example:\n\n\b\n  tmmkit fuse run --gnss src/tmmkit/data/berlin/Berlin_Potsdamer_Platz_Input.txt \\\n      --reference src/tmmkit/data/berlin/Berlin_Potsdamer_Platz_GT.txt --out run1\n",
 )
 @click.argument("config_file", required=False, type=click.Path(dir_okay=False))
 @run_options
@@ -245,7 +247,7 @@ def print_run(console: Console, run) -> None:
 
 @fuse.command(
     "compare",
-    epilog="Example:\n\n\b\n  tmmkit fuse compare --gnss Berlin_Input.txt --reference Berlin_GT.txt --models ctrv,ctra --filters ekf,ukf\n",
+    epilog="Example:\n\n\b\n  tmmkit fuse compare --gnss src/tmmkit/data/berlin/Berlin_Potsdamer_Platz_Input.txt \\\n      --reference src/tmmkit/data/berlin/Berlin_Potsdamer_Platz_GT.txt --models ctrv,ctra --filters ekf,ukf\n",
 )
 @click.argument("config_file", required=False, type=click.Path(dir_okay=False))
 @run_options

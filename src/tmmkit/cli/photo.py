@@ -15,7 +15,7 @@ from tmmkit.photo.cleaning import METHODS, clean_tiepoints
 from tmmkit.photo.tiepoints import filter_sigma, read_tiepoints, subsample
 
 
-@click.group(epilog="Example: tmmkit photo relor pair.txt --camera cam.toml --clean lms+fs")
+@click.group(epilog="Example: tmmkit photo relor examples/photo/tiepoints.txt --camera examples/photo/camera.toml --clean lms+fs")
 def photo() -> None:
     """Photogrammetry: relative orientation by coplanarity and Gauss-Helmert, tie point cleaning."""
 
@@ -31,8 +31,8 @@ def _nan_to_none(v):
 
 
 @photo.command(
-    epilog="Example: tmmkit photo relor pair.txt --camera cam.toml --clean lms+fs "
-    "--json out.json --plot pair.png"
+    epilog="Example: tmmkit photo relor examples/photo/tiepoints.txt --camera examples/photo/camera.toml "
+    "--clean lms+fs --json out.json --plot pair.png"
 )
 @click.argument("tiepoints", type=click.Path(exists=True, dir_okay=False))
 @click.option(

@@ -306,14 +306,15 @@ def estimator_options(f):
     return f
 
 
-@click.group(epilog="Example:\n\n\b\n  tmmkit robust compare stackloss.csv\n")
+@click.group(epilog="Example:\n\n\b\n  tmmkit robust compare src/tmmkit/data/robust/stackloss.csv\n")
 def robust() -> None:
     """Robust estimation and outlier detection on a regression or a geodetic network."""
 
 
 @robust.command(
-    epilog="Examples:\n\n\b\n  tmmkit robust fit stackloss.csv --method lts --json out.json\n"
-    "  tmmkit robust fit --design A.csv --obs y.csv --method huber --tuning 2\n"
+    epilog="Examples:\n\n\b\n  tmmkit robust fit src/tmmkit/data/robust/stackloss.csv --method lts --json out.json\n"
+    "  tmmkit robust fit --design examples/network/A.csv --obs examples/network/y.csv \\\n"
+    "      --method huber --tuning 2\n"
 )
 @data_options
 @click.option(
@@ -356,7 +357,7 @@ def fit(
         write_json(json_out, out)
 
 
-@robust.command(epilog="Example:\n\n\b\n  tmmkit robust compare stackloss.csv --seed 1\n")
+@robust.command(epilog="Example:\n\n\b\n  tmmkit robust compare src/tmmkit/data/robust/stackloss.csv --seed 1\n")
 @data_options
 @click.option(
     "--methods", default=",".join(METHODS), show_default=True, help="Comma-separated methods."
@@ -389,7 +390,7 @@ def compare(data, design, obs, sigma, response, no_intercept, methods, seed, jso
 
 @robust.command(
     "forward-search",
-    epilog="Example:\n\n\b\n  tmmkit robust forward-search wool.csv --plot wool_fs.png\n",
+    epilog="Example:\n\n\b\n  tmmkit robust forward-search src/tmmkit/data/robust/wool.csv --plot wool_fs.png\n",
 )
 @data_options
 @estimator_options
