@@ -48,9 +48,10 @@ docs-tables: $(STAMP)
 test-slow: $(STAMP)
 	$(BIN)/pytest -q -m slow
 
+# ruff's checks (the code is not kept in ruff format's layout: hand-aligned tables and
+# equations read better as they are)
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks scripts examples
-	$(BIN)/ruff format --check src tests benchmarks scripts examples
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py

@@ -70,7 +70,9 @@ def test_rerun_removes_the_earlier_runs_stale_files(capsys, drive, tmp_path):
     assert "error.png" not in second  # no reference this time: the earlier plot is gone
     assert second == first - {"error.png"}
     assert set(json.loads((out / MANIFEST).read_text())["files"]) == second - {MANIFEST}
-    assert re.search(r"^odometer: scale \d\.\d{5}, yaw-rate bias ", stdout, re.M)
+    # the scale is a filter state (self_calibration auto): printed with its sigma
+    assert re.search(r"^odometer: scale \d\.\d{5} \+- \d\.\d{5} \(a state\), yaw-rate bias ",
+                     stdout, re.M)
 
 
 def test_a_folder_not_made_by_tmmkit_is_refused(capsys, drive, tmp_path):

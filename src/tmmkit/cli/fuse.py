@@ -39,6 +39,7 @@ FLAG_KEYS = (
     "simulate_outages",
     "outage_length",
     "calibrate_scale",
+    "self_calibration",
     "odometer_gain",
     "tight",
     "tight_estimator",
@@ -123,6 +124,12 @@ def run_options(f):
             is_flag=True,
             default=None,
             help="Apply the odometer scale estimated from GNSS.",
+        ),
+        click.option(
+            "--self-calibration",
+            type=click.Choice(["auto", "none", "scale", "bias", "scale+bias"]),
+            help="Odometer scale / yaw-rate bias as filter states (default auto: what the "
+            "odometer measures).",
         ),
         click.option(
             "--tight/--no-tight",
@@ -214,12 +221,36 @@ def print_run(console: Console, run) -> None:
         f"{run.info['n_gated']} gated; {run.info['repairs']} numerical repairs; "
         f"{run.info['seconds']:.1f} s"
     )
+    sc = run.info.get("self_calibration") or {}
     if run.inputs.odometer is not None:
-        console.print(
-            f"odometer: scale {cal.scale:.5f}, yaw-rate bias {cal.yaw_rate_bias:.3e} rad/s"
+        scale = (
+            f"scale {sc['odometer_scale']:.5f} +- {sc['odometer_scale_std']:.5f} (a state)"
+            if "odometer_scale" in sc
+            else f"scale {cal.scale:.5f}"
         )
+        bias = (
+            f"yaw-rate bias {sc['yaw_rate_bias']:.3e} +- {sc['yaw_rate_bias_std']:.1e} rad/s "
+            "(a state)"
+            if "yaw_rate_bias" in sc
+            else f"yaw-rate bias {cal.yaw_rate_bias:.3e} rad/s"
+        )
+        console.print(f"odometer: {scale}, {bias}")
     else:
         console.print("odometer: none (GNSS only)")
+    tun = run.info.get("noise_estimation")
+    if tun:
+        console.print(
+            f"noise from the data: GNSS sigmas x {tun['gnss_sigma_factor']:.2f}, process noise "
+            f"x {tun['process_factor']:.3g} ({tun['evaluations']} filter passes over "
+            f"{tun['events']} events, {tun['seconds']:.1f} s)"
+        )
+    cons = run.info.get("consistency") or {}
+    if "gnss" in cons:
+        g = cons["gnss"]
+        console.print(
+            f"consistency: GNSS NIS mean {g['nis_mean']:.2f} (expected {g['dim']}), "
+            f"{100 * g['outside_95']:.0f} % outside its 95 % band"
+        )
     tight = run.info.get("tight")
     if tight:
         console.print(

@@ -37,13 +37,13 @@ _TWO_PI = 2.0 * math.pi
 _INV_TWO_PI = 1.0 / _TWO_PI
 
 
-@jit
+@jit(inline="always")
 def wrap_angle(a):
     """a wrapped to [-pi, pi) (as :func:`tmmkit.motion.wrap`)."""
     return a - _TWO_PI * math.floor((a + math.pi) * _INV_TWO_PI)
 
 
-@jit
+@jit(inline="always")
 def inflate_into(R, w, out):
     """out = D R D, D = diag(w^-1/2): the measurement covariance of Huber weights w."""
     m = R.shape[0]
@@ -53,14 +53,14 @@ def inflate_into(R, w, out):
             out[i, j] = R[i, j] * (di * (1.0 / math.sqrt(w[j])))
 
 
-@jit
+@jit(inline="always")
 def copy1(src, dst):
     """dst = src (1-D), by a loop: a slice assignment's shape-error path costs seconds of JIT."""
     for i in range(src.shape[0]):
         dst[i] = src[i]
 
 
-@jit
+@jit(inline="always")
 def copy2(src, dst):
     """dst = src (2-D), by a loop."""
     for i in range(src.shape[0]):
@@ -68,7 +68,7 @@ def copy2(src, dst):
             dst[i, j] = src[i, j]
 
 
-@jit
+@jit(inline="always")
 def add2(src, dst):
     """dst += src (2-D), by a loop."""
     for i in range(src.shape[0]):
@@ -159,7 +159,7 @@ def sqrt_into(P, method, S):
 
 
 # -- small dense algebra (loops: no BLAS call or temporary for the 1..10-sized matrices) ----------
-@jit
+@jit(inline="always")
 def matmul_into(A, B, out):
     """out = A @ B (B.T for A @ B')."""
     for i in range(A.shape[0]):
@@ -170,7 +170,7 @@ def matmul_into(A, B, out):
             out[i, j] = s
 
 
-@jit
+@jit(inline="always")
 def symmetrise_into(A, out):
     """out = 0.5 (A + A') (out may be A)."""
     n = A.shape[0]
@@ -241,7 +241,7 @@ def small_inverse_into(S, Sinv):
     return ERR_SINGULAR, 0.0
 
 
-@jit
+@jit(inline="always")
 def huber_weights_into(nu, S, R, k, max_iter, tol, w):
     """Huber weights w (m,) of the measurement components by IRLS to the fixed point (see
     :class:`tmmkit.filters.robust.RobustUpdate`); False if a system is singular."""
@@ -274,7 +274,7 @@ def huber_weights_into(nu, S, R, k, max_iter, tol, w):
     return True
 
 
-@jit
+@jit(inline="always")
 def _below_one(w):
     """w.min() < 1.0 (False if w has a NaN, as numpy's min), by a loop: np.min costs ~1 s of
     compilation."""
@@ -400,7 +400,7 @@ def sigma_points_into(x, S, eta, out):
             out[1 + L + i, j] -= d
 
 
-@jit
+@jit(inline="always")
 def unscented_mean_into(Y, Wm, angle, m):
     """Weighted mean of the rows of Y about the first one, Y_0 + Wm (Y - Y_0); ``angle``
     columns by the circular mean Y_0 + atan2(sum Wm sin(Y - Y_0), sum Wm cos(Y - Y_0)) (see
@@ -421,7 +421,7 @@ def unscented_mean_into(Y, Wm, angle, m):
         m[a] = Y[0, a] + math.atan2(s, c)
 
 
-@jit
+@jit(inline="always")
 def deviations_into(Y, m, angle, D):
     """D = Y - m with the ``angle`` columns wrapped."""
     for i in range(Y.shape[0]):
@@ -431,7 +431,7 @@ def deviations_into(Y, m, angle, D):
             D[i, a] = wrap_angle(D[i, a])
 
 
-@jit
+@jit(inline="always")
 def weighted_cross_into(A, B, w, out):
     """out = sum_i w_i A_i B_i' = (A' * w) @ B."""
     for j in range(A.shape[1]):
@@ -442,7 +442,7 @@ def weighted_cross_into(A, B, w, out):
             out[j, c] = s
 
 
-@jit
+@jit(inline="always")
 def sigma_cross_into(S, D, coef, out):
     """Cross-covariance of the sigma points x +- eta S_i with values of deviations D:
     coef S (D[1:L+1] - D[L+1:]), coef = eta Wc_1 (X - x = eta [0, S, -S])."""

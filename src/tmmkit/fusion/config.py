@@ -64,6 +64,11 @@ class FusionConfig(BaseModel):
         None, gt=0, description="Fixed GNSS sigma per axis [m]; None: from the fix covariance."
     )
     gnss_sigma_floor: float = Field(3.0, gt=0, description="Smallest GNSS sigma per axis [m].")
+    noise_estimation: Literal["ml", "none"] = Field(
+        "ml",
+        description="'ml': scale the GNSS covariances and the process noise by maximum "
+        "likelihood of the filter's innovations (tmmkit.fusion.noise_tuning); 'none': as given.",
+    )
     robust_update: Literal["none", "huber", "gate", "huber+gate"] = "huber"
     huber_k: float = Field(1.5, gt=0)
     gate_probability: float = Field(0.9999, gt=0, lt=1)
@@ -92,6 +97,23 @@ class FusionConfig(BaseModel):
         False, description="Also apply the odometer scale estimated from GNSS (see docs/fusion.md)."
     )
     odometer_scale: float = Field(1.0, gt=0, description="Known odometer scale correction.")
+    self_calibration: Literal["auto", "none", "scale", "bias", "scale+bias"] = Field(
+        "auto",
+        description="Calibration states of the Gaussian filters: 'auto' the odometer scale when "
+        "the speed is used and the yaw-rate bias when a yaw rate is used; 'none' neither.",
+    )
+    scale_prior_sigma: float = Field(
+        0.05, gt=0, description="Prior sigma of the odometer scale state [-] (1.0 +- this)."
+    )
+    bias_prior_sigma: float = Field(
+        0.005, gt=0, description="Prior sigma of the yaw-rate bias state [rad/s]."
+    )
+    sigma_odometer_scale: float = Field(
+        1e-5, ge=0, description="[1/sqrt(s)] random walk of the odometer scale state."
+    )
+    sigma_yaw_rate_bias: float = Field(
+        1e-5, ge=0, description="[rad/s/sqrt(s)] random walk of the yaw-rate bias state."
+    )
     zero_velocity: float = Field(0.05, ge=0, description="Speed [m/s] below which the car stands.")
     resample: Literal["none", "cubic", "linear"] = Field(
         "none",

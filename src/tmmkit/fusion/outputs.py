@@ -75,8 +75,10 @@ def metrics_document(run: FusionRun) -> dict:
     if run.evaluation is not None:
         doc.update(run.evaluation.metrics)
     doc["calibration"] = run.calibration.as_dict()
-    doc["calibration_estimate"] = run.info.get("calibration_estimate")
-    doc["run"] = {k: v for k, v in run.info.items() if k != "calibration_estimate"}
+    top = ("calibration_estimate", "self_calibration", "noise_estimation", "consistency")
+    for key in top:
+        doc[key] = run.info.get(key)
+    doc["run"] = {k: v for k, v in run.info.items() if k not in top}
     if run.outage_drift:
         doc["outages"] = {
             name: {
@@ -115,6 +117,12 @@ def write_outputs(run: FusionRun, out_dir: str | os.PathLike[str]) -> dict[str, 
         plots = make_plots(stage, layers, comps, run.inputs.odometer)
         files.update(plots)
         tables = {"settings": _settings(run), "odometer calibration": run.calibration.as_dict()}
+        if run.info.get("self_calibration"):
+            tables["self-calibration (filter states)"] = run.info["self_calibration"]
+        if run.info.get("noise_estimation"):
+            tables["noise from the data"] = run.info["noise_estimation"]
+        for stream, c in (run.info.get("consistency") or {}).items():
+            tables[f"consistency: {stream} (NIS)"] = c
         if speed_table:
             tables["speed against the odometer [m/s]"] = speed_table
         metrics = run.evaluation.metrics if run.evaluation is not None else None

@@ -15,6 +15,7 @@ interpolation error, no information lost); ``resample="cubic"`` (the thesis's ch
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -27,18 +28,34 @@ from tmmkit.filters import EKF, UKF, MeasurementSequence, smooth
 from tmmkit.filters.result import FilterResult
 from tmmkit.fusion.calibration import OdometerCorrection, calibrate_by_dead_reckoning
 from tmmkit.fusion.config import FusionConfig
+from tmmkit.fusion.consistency import nis_consistency
 from tmmkit.fusion.evaluate import Evaluation, evaluate_solutions, outage_drift
 from tmmkit.fusion.inputs import FusionInputs, load_inputs
+from tmmkit.fusion.noise_tuning import scaled_streams, tune_noise
 from tmmkit.fusion.tight import tight_from_config
 from tmmkit.io.odometer import OdometerSeries, resample
 from tmmkit.io.trajectory import LocalFrame, Trajectory
+from tmmkit.motion.calibrated import (
+    BIAS,
+    DENSITY,
+    SCALE,
+    Calibrated,
+    gyro_yaw_rate,
+    odometer_speed,
+)
 
+SELF_CALIBRATING_FILTERS = ("ekf", "ukf", "aukf", "srukf")
+"""Filters that carry the calibration states (self_calibration); the others run without."""
+TUNED_BY = {"aukf": "ukf", "srukf": "ukf"}
+"""Filters whose noise factors are estimated through another filter of the same model."""
 PARTICLE_FILTERS = ("pf", "upf")
 """Filters without a smoother (a particle smoother is not implemented): filtered output only."""
 SIGMA_ZUPT = 0.01
 """Sigma of the zero-velocity pseudo-measurement at stops [m/s]."""
 SIGMA_ZARU = 0.002
 """Sigma of the zero-yaw-rate pseudo-measurement at stops [rad/s]."""
+GNSS_STREAM = "gnss"
+"""Name of the GNSS fixes' measurement stream."""
 INIT_WINDOW = 30.0
 """Seconds of data used to find the initial heading and position."""
 
@@ -63,6 +80,14 @@ class FusionRun:
 def densities(cfg: FusionConfig, m: motion.MotionModel) -> dict[str, float]:
     """The spectral densities the model takes, from the configuration."""
     return {name: getattr(cfg, name) for name in m.density_names}
+
+
+def scaled_process_noise(cfg: FusionConfig, m: motion.MotionModel, s_q: float) -> FusionConfig:
+    """``cfg`` with the motion's process-noise densities q scaled by s_q (sigma by sqrt(s_q));
+    the calibration states' random walks unchanged."""
+    f = math.sqrt(s_q)
+    names = [n for n in m.density_names if n not in DENSITY.values()]
+    return cfg.model_copy(update={n: getattr(cfg, n) * f for n in names})
 
 
 ROBUST_KINDS = ("position",)
@@ -125,6 +150,36 @@ def output_model(cfg: FusionConfig) -> motion.MotionModel:
     return motion.model(cfg.model)
 
 
+def calibration_states(cfg: FusionConfig, m: motion.MotionModel, odo) -> tuple[bool, bool]:
+    """(odometer scale, yaw-rate bias) as filter states: as ``cfg.self_calibration`` asks, for
+    what the odometer measures and the model can carry, in the Gaussian filters only.
+
+    ``auto``: the scale whenever the speed is used; the bias only when the run does not
+    estimate it by dead reckoning first (``calibrate = false``): the drive's shape fixes a
+    constant bias to ~1e-5 rad/s there (2.4e-5 on Berlin), and a bias state on top of it lets
+    biased urban fixes pull it (Berlin: 12.6 / 7.8 m filtered / smoothed with it, 9.6 / 5.9 m
+    without, augmented UKF; docs/fusion.md)."""
+    if odo is None or cfg.self_calibration == "none" or cfg.filter not in SELF_CALIBRATING_FILTERS:
+        return False, False
+    auto = cfg.self_calibration == "auto"
+    scale = cfg.use_speed and (auto or "scale" in cfg.self_calibration)
+    bias = (
+        cfg.use_yaw_rate
+        and odo.yaw_rate is not None
+        and "omega" in m.state_names
+        and ((auto and not cfg.calibrate) or "bias" in cfg.self_calibration)
+    )
+    return bool(scale), bool(bias)
+
+
+def filter_model(cfg: FusionConfig, odo) -> motion.MotionModel:
+    """The filter's state model: :func:`output_model` with the calibration states of
+    :func:`calibration_states` appended (:class:`tmmkit.motion.calibrated.Calibrated`)."""
+    m = output_model(cfg)
+    scale, bias = calibration_states(cfg, m, odo)
+    return Calibrated(m, scale=scale, yaw_rate_bias=bias) if scale or bias else m
+
+
 def outage_windows(cfg: FusionConfig, t: np.ndarray) -> np.ndarray:
     """The GNSS outage windows (start, end) [s]: configured ones and simulated ones (seeded,
     uniform over the drive, not overlapping, none in the first ``INIT_WINDOW`` seconds)."""
@@ -168,7 +223,7 @@ def _gnss_stream(cfg: FusionConfig, m, fixes: Trajectory, outages: np.ndarray):
     sn = np.maximum(np.nan_to_num(sn, nan=30.0), cfg.gnss_sigma_floor)
     R = np.zeros((len(f), 2, 2))
     R[:, 0, 0], R[:, 1, 1] = se**2, sn**2
-    pos = motion.position(m, lever_arm=cfg.lever_gnss, name="gnss")
+    pos = motion.position(m, lever_arm=cfg.lever_gnss, name=GNSS_STREAM)
     return pos, (pos, f.t, np.column_stack([f.e, f.n]), R)
 
 
@@ -192,7 +247,10 @@ def _odometer_streams(cfg, m, odo: OdometerSeries, cal: OdometerCorrection, t_gn
             else np.sqrt(v_var)
         )
         move = ~stop
-        spd = motion.speed(m, lever_arm=cfg.lever_odometer, name="odometer speed")
+        if isinstance(m, Calibrated) and SCALE in m.extra:
+            spd = odometer_speed(m, lever_arm=cfg.lever_odometer, name="odometer speed")
+        else:
+            spd = motion.speed(m, lever_arm=cfg.lever_odometer, name="odometer speed")
         streams.append(
             (spd, t[move], cal.scale * v[move], ((sv[move] * cal.scale) ** 2)[:, None, None])
         )
@@ -208,6 +266,16 @@ def _odometer_streams(cfg, m, odo: OdometerSeries, cal: OdometerCorrection, t_gn
             if cfg.sigma_yaw_rate or w_var is None
             else np.sqrt(w_var)
         )
+        if isinstance(m, Calibrated) and BIAS in m.extra:
+            # the reading (omega + bias) at every epoch, and at stops also omega = 0: the stops
+            # then measure the bias
+            gyro = gyro_yaw_rate(m, name="odometer yaw rate")
+            streams.append((gyro, t, w - cal.yaw_rate_bias, (sw**2)[:, None, None]))
+            if stop.any():
+                zaru = motion.yaw_rate(m, name="zero yaw rate")
+                n0 = int(stop.sum())
+                streams.append((zaru, t[stop], np.zeros(n0), np.full((n0, 1, 1), SIGMA_ZARU**2)))
+            return streams
         z = np.where(stop, 0.0, w - cal.yaw_rate_bias)
         s = np.where(stop, SIGMA_ZARU, sw)
         yr = motion.yaw_rate(m, name="odometer yaw rate")
@@ -229,14 +297,34 @@ def from_start(streams: list[tuple], t0: float) -> tuple[list[tuple], dict[str, 
     return kept, skipped
 
 
+HEADING_BASELINE = 20.0
+"""[m] Distance from the first fix over which the initial heading is taken from the fixes."""
+
+
+def _start_from_fixes(t: np.ndarray, P: np.ndarray) -> tuple[float, np.ndarray, float]:
+    """(heading, position, speed) at the first fix from the fixes (t, P (K, 2)) of the start
+    window: the first fix, and the displacement to the first fix HEADING_BASELINE metres away
+    (the last one if none is)."""
+    dist = np.hypot(*(P - P[0]).T)
+    far = np.flatnonzero(dist >= HEADING_BASELINE)
+    j = int(far[0]) if far.size else P.shape[0] - 1
+    d = P[j] - P[0]
+    span = t[j] - t[0]
+    v0 = float(np.hypot(*d) / span) if span > 0 else 0.0
+    return float(np.arctan2(d[1], d[0])), P[0], v0
+
+
 def initial_state(
     cfg: FusionConfig, m, fixes: Trajectory, odo: OdometerSeries | None, cal: OdometerCorrection
 ) -> tuple[np.ndarray, np.ndarray, float]:
     """Prior (x0, P0) at t0 from the first ``INIT_WINDOW`` seconds.
 
-    With an odometer: the dead-reckoned path (heading 0 at t0) is fitted to the GNSS fixes by a
-    2D rotation and translation (Procrustes: least squares over the window), which gives the
-    initial heading and position. Without: the heading of the fixes' displacement.
+    With an odometer that has a yaw rate: the dead-reckoned path (heading 0 at t0) is fitted to
+    the GNSS fixes by a 2D rotation and translation (Procrustes: least squares over the window),
+    which gives the initial heading and position. Otherwise (no yaw rate: the dead-reckoned path
+    would be straight, and a straight line fitted to a curved start puts the first position
+    100 m off): the first fix, and the heading of the fixes' displacement to the first fix at
+    least ``HEADING_BASELINE`` metres away.
     """
     t0 = float(fixes.t[0])
     win = fixes.t <= t0 + INIT_WINDOW
@@ -255,7 +343,7 @@ def initial_state(
         th = np.cumsum(wo * dt)
         dr = np.column_stack([np.cumsum(vo * np.cos(th) * dt), np.cumsum(vo * np.sin(th) * dt)])
         G = np.column_stack([np.interp(to, fixes.t, fixes.e), np.interp(to, fixes.t, fixes.n)])
-        if to.size >= 3 and np.ptp(dr, axis=0).max() > 5.0:
+        if odo.yaw_rate is not None and to.size >= 3 and np.ptp(dr, axis=0).max() > 5.0:
             a, b = dr - dr.mean(0), G - G.mean(0)
             theta0 = float(np.arctan2(np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]), np.sum(a * b)))
             c, s = np.cos(theta0), np.sin(theta0)
@@ -263,18 +351,13 @@ def initial_state(
             off = G.mean(0) - dr.mean(0) @ Rm.T
             p0 = off + (dr[0] @ Rm.T)
         else:
-            theta0 = 0.0
-            p0 = P.mean(0)
+            theta0, p0, _ = _start_from_fixes(fixes.t[win], P)
         v0 = float(vo[0]) if vo.size else 0.0
         w0 = float(wo[0]) if wo.size else 0.0
     else:
-        d = P[-1] - P[0]
-        theta0 = float(np.arctan2(d[1], d[0]))
-        p0 = P[0]
-        span = fixes.t[win][-1] - t0
-        v0 = float(np.hypot(*d) / span) if span > 0 else 0.0
+        theta0, p0, v0 = _start_from_fixes(fixes.t[win], P)
     common = np.array([p0[0], p0[1], theta0, v0, 0.0, w0])
-    x0 = m.from_common(common)
+    x0 = m.from_common(common)  # calibration states at their nominal 1.0 and 0.0
     var = {
         "x": 10.0**2,
         "y": 10.0**2,
@@ -284,6 +367,8 @@ def initial_state(
         "omega": 0.05**2,
         "vx": 1.0**2,
         "vy": 1.0**2,
+        SCALE: cfg.scale_prior_sigma**2,
+        BIAS: cfg.bias_prior_sigma**2,
     }
     P0 = np.diag([var[n] for n in m.state_names])
     return x0, P0, t0
@@ -342,8 +427,8 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun
     say("reading inputs and computing GNSS fixes")
     inputs = load_inputs(cfg)
     fixes = inputs.fixes
-    m = output_model(cfg)
     odo = inputs.odometer
+    m = filter_model(cfg, odo)
     outages = outage_windows(cfg, fixes.t)
     if outages.size and outside(fixes.t, outages).sum() < 2:
         raise InputError(
@@ -385,8 +470,23 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun
         streams += _odometer_streams(cfg, m, odo, cal, fixes.t)
     x0, P0, t0 = initial_state(cfg, m, fixes, odo, cal)
     streams, before_start = from_start(streams, t0)
+    tuning = None
+    filter_cfg = cfg
+    if cfg.noise_estimation == "ml" and cfg.filter in SELF_CALIBRATING_FILTERS:
+        say("estimating the GNSS and process noise from the filter's innovations")
+        # the augmented and square-root UKFs are tuned through the plain UKF (the same model
+        # and noise; on Berlin the augmented UKF's own factors are 2.83 / 0.065 against the
+        # UKF's 2.76 / 0.064, at 3 s instead of 0.5 s per pass)
+        tune_cfg = cfg.model_copy(update={"filter": TUNED_BY.get(cfg.filter, cfg.filter)})
+        tuning = tune_noise(
+            lambda s_q: make_filter(scaled_process_noise(tune_cfg, m, s_q), m),
+            streams, x0, P0, t0, GNSS_STREAM,
+        )
+        streams = scaled_streams(streams, GNSS_STREAM, tuning.gnss_factor)
+        filter_cfg = scaled_process_noise(cfg, m, tuning.process_factor)
     seq = MeasurementSequence.from_streams(streams)
-    res = make_filter(cfg, m).run(seq, x0, P0, t0)
+    res = make_filter(filter_cfg, m).run(seq, x0, P0, t0)
+    consistency = nis_consistency(res, seq.models)
     notes = []
     if before_start:
         notes.append(
@@ -455,5 +555,32 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun
         "n_downweighted": int((res.status == 3).sum()),
         "tight": tight_info,
         "skipped_before_start": before_start,
+        "self_calibration": self_calibration_summary(res, m, smoothing, cal),
+        "noise_estimation": None if tuning is None else tuning.as_dict(),
+        "consistency": consistency,
     }
     return FusionRun(cfg, inputs, solutions, evaluation, cal, res, outages, drift, info)
+
+
+def self_calibration_summary(
+    res: FilterResult, m, smoothed: bool, cal: OdometerCorrection
+) -> dict | None:
+    """The calibration states at the end of the run (smoothed: the whole drive's estimate), as
+    corrections of the raw readings: odometer scale (true speed = scale x reading, the applied
+    ``cal.scale`` included) and yaw-rate bias (reading = omega + bias, the dead-reckoning
+    estimate ``cal.yaw_rate_bias`` included) with their sigmas; None without calibration
+    states."""
+    if not isinstance(m, Calibrated):
+        return None
+    X = res.x_smooth if smoothed else res.x
+    P = res.P_smooth if smoothed else res.P
+    out: dict = {"source": "smoothed" if smoothed else "filtered (last epoch)"}
+    if SCALE in m.extra:
+        i = m.index(SCALE)
+        out["odometer_scale"] = float(cal.scale * X[-1, i])
+        out["odometer_scale_std"] = float(cal.scale * np.sqrt(P[-1, i, i]))
+    if BIAS in m.extra:
+        i = m.index(BIAS)
+        out["yaw_rate_bias"] = float(cal.yaw_rate_bias + X[-1, i])
+        out["yaw_rate_bias_std"] = float(np.sqrt(P[-1, i, i]))
+    return out

@@ -317,7 +317,7 @@ def apply_jacobian(mid: int, n: int, x, dt) -> np.ndarray:
 
 
 # -- process noise -------------------------------------------------------------------------------
-@jit
+@jit(inline="always")
 def quadrature_sum(J, G, weights, dt, Q):
     """Q = 0.5 dt sum_g w_g J_g G J_g' symmetrised: the Gauss-Legendre value of
     int_0^dt Phi(s) G Phi(s)' ds from the Jacobians J (nodes, n, n) at the nodes."""
@@ -345,7 +345,7 @@ def quadrature_sum(J, G, weights, dt, Q):
             Q[k, i] = Q[i, k]
 
 
-@jit
+@jit(inline="always")
 def quadrature_nodes(dt):
     """The times 0.5 dt (node + 1) of the quadrature over [0, dt]."""
     return 0.5 * dt * (GL_NODES + 1.0)
@@ -369,7 +369,7 @@ def discretise_into(mid, x, dt, G, Q):
     quadrature_sum(J, G, GL_WEIGHTS, dt, Q)
 
 
-@jit
+@jit(inline="always")
 def node_states(x, dt):
     """The quadrature times s (nodes,) over [0, dt] and x repeated on one row per node."""
     n = x.shape[0]
