@@ -60,3 +60,23 @@ def test_noise_and_consistency_blocks(run_and_drive):
         run.info["self_calibration"]["odometer_scale"]
     )
     assert np.isfinite(doc["noise_estimation"]["process_factor"])
+
+
+def test_recommended_solution_is_chosen_from_the_runs_own_sigmas():
+    from tmmkit.fusion.pipeline import recommend_solution
+    from tmmkit.io.trajectory import LocalFrame, Trajectory
+
+    frame = LocalFrame.enu(45.0, 7.0, 0.0)
+    t = np.arange(5.0)
+
+    def tr(sig):
+        return Trajectory(t=t, e=t, n=t, frame=frame, sigma_e=np.full(5, sig),
+                          sigma_n=np.full(5, sig))
+
+    rec = recommend_solution({"filtered": tr(2.0), "smoothed": tr(1.0), "gnss": tr(0.1)})
+    assert rec["solution"] == "smoothed"  # the raw fixes are never recommended
+    assert rec["rms_sigma_2d"]["smoothed"] == pytest.approx(np.sqrt(2.0))
+    # equal sigmas: the order of preference (tight, smoothed, filtered)
+    rec = recommend_solution({"filtered": tr(1.0), "smoothed": tr(1.0), "tight": tr(1.0)})
+    assert rec["solution"] == "tight"
+    assert recommend_solution({"gnss": tr(1.0)})["solution"] is None

@@ -263,6 +263,12 @@ def print_run(console: Console, run) -> None:
         )
     for note in run.info.get("notes", []):
         console.print(f"note: {note}")
+    rec = run.info.get("recommended") or {}
+    if rec.get("solution"):
+        console.print(
+            f"recommended: {rec['solution']} (smallest RMS of its own 2D sigma, "
+            f"{rec['rms_sigma_2d'][rec['solution']]:.2f} m; chosen without the reference)"
+        )
     if run.evaluation is not None:
         console.print(metrics_table(run.evaluation.metrics), markup=False)
     if run.outage_drift:

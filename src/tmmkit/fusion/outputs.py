@@ -75,7 +75,13 @@ def metrics_document(run: FusionRun) -> dict:
     if run.evaluation is not None:
         doc.update(run.evaluation.metrics)
     doc["calibration"] = run.calibration.as_dict()
-    top = ("calibration_estimate", "self_calibration", "noise_estimation", "consistency")
+    top = (
+        "recommended",
+        "calibration_estimate",
+        "self_calibration",
+        "noise_estimation",
+        "consistency",
+    )
     for key in top:
         doc[key] = run.info.get(key)
     doc["run"] = {k: v for k, v in run.info.items() if k not in top}
@@ -117,6 +123,12 @@ def write_outputs(run: FusionRun, out_dir: str | os.PathLike[str]) -> dict[str, 
         plots = make_plots(stage, layers, comps, run.inputs.odometer)
         files.update(plots)
         tables = {"settings": _settings(run), "odometer calibration": run.calibration.as_dict()}
+        rec = run.info.get("recommended") or {}
+        if rec.get("solution"):
+            tables["recommended solution (from the run's own sigmas)"] = {
+                "solution": rec["solution"],
+                **{f"RMS 2D sigma {k} [m]": v for k, v in rec["rms_sigma_2d"].items()},
+            }
         if run.info.get("self_calibration"):
             tables["self-calibration (filter states)"] = run.info["self_calibration"]
         if run.info.get("noise_estimation"):

@@ -25,7 +25,7 @@ import numpy as np
 from tmmkit import motion
 from tmmkit.errors import InputError, TmmkitError
 from tmmkit.filters import EKF, UKF, MeasurementSequence, smooth
-from tmmkit.filters.result import FilterResult
+from tmmkit.filters.result import DOWNWEIGHTED, GATED, FilterResult
 from tmmkit.fusion.calibration import OdometerCorrection, calibrate_by_dead_reckoning
 from tmmkit.fusion.config import FusionConfig
 from tmmkit.fusion.consistency import nis_consistency
@@ -551,13 +551,14 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun
         "repairs": len(res.repairs),
         "calibration_estimate": None if estimated is None else estimated.as_dict(),
         "notes": notes,
-        "n_gated": int((res.status == 2).sum()),
-        "n_downweighted": int((res.status == 3).sum()),
+        "n_gated": int((res.status == GATED).sum()),
+        "n_downweighted": int((res.status == DOWNWEIGHTED).sum()),
         "tight": tight_info,
         "skipped_before_start": before_start,
         "self_calibration": self_calibration_summary(res, m, smoothing, cal),
         "noise_estimation": None if tuning is None else tuning.as_dict(),
         "consistency": consistency,
+        "recommended": recommend_solution(solutions),
     }
     return FusionRun(cfg, inputs, solutions, evaluation, cal, res, outages, drift, info)
 
@@ -584,3 +585,29 @@ def self_calibration_summary(
         out["yaw_rate_bias"] = float(cal.yaw_rate_bias + X[-1, i])
         out["yaw_rate_bias_std"] = float(np.sqrt(P[-1, i, i]))
     return out
+
+
+RECOMMENDABLE = ("tight", "smoothed", "filtered")
+"""Solutions that can be recommended, in the order of preference on equal sigmas."""
+
+
+def recommend_solution(solutions: dict[str, Trajectory]) -> dict:
+    """The solution to use, from the run's own covariances (never from the reference): the
+    one with the smallest RMS of its 2D sigma sqrt(sigma_e^2 + sigma_n^2) over its epochs,
+    among the tight, smoothed and filtered solutions that carry sigmas."""
+    rms = {}
+    for name in RECOMMENDABLE:
+        tr = solutions.get(name)
+        if tr is None or tr.sigma_e is None or tr.sigma_n is None:
+            continue
+        v = tr.sigma_e**2 + tr.sigma_n**2
+        if np.all(np.isfinite(v)):
+            rms[name] = float(np.sqrt(np.mean(v)))
+    if not rms:
+        return {"solution": None, "rule": "no solution with sigmas"}
+    best = min(rms, key=lambda k: (rms[k], RECOMMENDABLE.index(k)))
+    return {
+        "solution": best,
+        "rule": "smallest RMS of the solution's own 2D sigma",
+        "rms_sigma_2d": rms,
+    }
