@@ -41,6 +41,7 @@ from scipy.stats import chi2
 
 from tmmkit.errors import InputError, NumericalError
 from tmmkit.frames.rotations import lever_offset
+from tmmkit.fusion.config import DEFAULT_FIX_SIGMA
 from tmmkit.fusion.graph import HEADING_PRIOR, BorderedBanded, Rows
 from tmmkit.fusion.tight import TightSettings, odometer_increments
 from tmmkit.io.odometer import OdometerSeries
@@ -52,8 +53,6 @@ HUBER_2D = float(np.sqrt(chi2.ppf(0.95, 2)))
 """Huber's constant for a whitened 2D fix residual: the 95 % point of chi with 2 dof."""
 REJECT_ALPHA = 1e-4
 """Fixes beyond the (1 - REJECT_ALPHA) point of chi with 2 dof get weight 0 in the last stage."""
-FIX_SIGMA = 5.0
-"""[m] per-axis sigma of a fix that declares none (before the variance factor is estimated)."""
 GROUPS = ("fixes", "speed", "yaw_rate", "correlated")
 """The variance components, in the order of :attr:`BatchResult.variance_factors`."""
 
@@ -72,7 +71,7 @@ class BatchSettings:
     sigma_bias: float = _TIGHT.sigma_bias
     """Prior sigma of the yaw-rate bias [rad/s] about its start value."""
     fix_sigma: float | None = None
-    """Per-axis fix sigma [m] for every fix; None: the fixes' own (FIX_SIGMA where absent)."""
+    """Per-axis fix sigma [m] for every fix; None: the fixes' own (DEFAULT_FIX_SIGMA if none)."""
     estimator: str = "robust"
     """'robust' (Huber, then rejection) or 'ls'."""
     variance_components: tuple[str, ...] = ("fixes", "correlated")
@@ -144,12 +143,12 @@ class _Graph:
         self.n = self.E * self.q + 2
         self.iscale, self.ibias = self.E * self.q, self.E * self.q + 1
         self.z = np.column_stack([fixes.e, fixes.n])
-        se = fixes.sigma_e if fixes.sigma_e is not None else np.full(self.E, FIX_SIGMA)
-        sn = fixes.sigma_n if fixes.sigma_n is not None else np.full(self.E, FIX_SIGMA)
+        se = fixes.sigma_e if fixes.sigma_e is not None else np.full(self.E, DEFAULT_FIX_SIGMA)
+        sn = fixes.sigma_n if fixes.sigma_n is not None else np.full(self.E, DEFAULT_FIX_SIGMA)
         if cfg.fix_sigma is not None:
             se = sn = np.full(self.E, float(cfg.fix_sigma))
-        self.sig_fix = np.column_stack([np.nan_to_num(se, nan=FIX_SIGMA),
-                                        np.nan_to_num(sn, nan=FIX_SIGMA)])
+        self.sig_fix = np.column_stack([np.nan_to_num(se, nan=DEFAULT_FIX_SIGMA),
+                                        np.nan_to_num(sn, nan=DEFAULT_FIX_SIGMA)])
         self.T = np.diff(fixes.t)
         self.D, self.W, self.cov_v, self.cov_w = D, W, cov_v, cov_w
         self.sig_pos = np.where(cov_v, cfg.sigma_speed, cfg.gap_speed) * self.T
@@ -295,7 +294,7 @@ def batch_adjustment(
             ker = np.ones(k) / k
             es, ns = (np.convolve(v, ker, mode="same") for v in (fixes.e, fixes.n))
             along = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(es), np.diff(ns)))])
-        sig = float(np.nanmedian(fixes.sigma_e)) if fixes.sigma_e is not None else FIX_SIGMA
+        sig = float(np.nanmedian(fixes.sigma_e)) if fixes.sigma_e is not None else DEFAULT_FIX_SIGMA
         h0 = _start_heading(fixes, along, sig if cfg.fix_sigma is None else cfg.fix_sigma)
     else:
         h0 = np.asarray(heading0, dtype=float)

@@ -19,6 +19,15 @@ from tmmkit.gnss.spp import METHODS, WEIGHTINGS
 MODELS = ("cv", "ctrv", "act", "ctra")
 FILTERS = ("ekf", "ukf", "aukf", "srukf", "pf", "upf", "imm")
 GNSS_METHODS = METHODS
+DEFAULT_FIX_SIGMA = 5.0
+"""[m] Per-axis sigma of a fix whose file gives none."""
+UNKNOWN_FIX_SIGMA = 30.0
+"""[m] Per-axis sigma of a fix whose given sigma is NaN (the filters; the batch adjustment
+takes DEFAULT_FIX_SIGMA)."""
+DEFAULT_SIGMA_SPEED = 0.1
+"""[m/s] Odometer speed sigma when neither the configuration nor the data give one."""
+DEFAULT_SIGMA_YAW_RATE = 0.01
+"""[rad/s] Yaw-rate sigma when neither the configuration nor the data give one."""
 TIGHT_ESTIMATORS = ("ls", "huber", "bisquare", "mixture")
 """Pseudorange estimators of the tight adjustment (:mod:`tmmkit.fusion.tight`)."""
 

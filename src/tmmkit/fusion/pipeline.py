@@ -27,7 +27,13 @@ from tmmkit.errors import InputError, TmmkitError
 from tmmkit.filters import EKF, UKF, MeasurementSequence, smooth
 from tmmkit.filters.result import DOWNWEIGHTED, GATED, FilterResult
 from tmmkit.fusion.calibration import OdometerCorrection, calibrate_by_dead_reckoning
-from tmmkit.fusion.config import FusionConfig
+from tmmkit.fusion.config import (
+    DEFAULT_FIX_SIGMA,
+    DEFAULT_SIGMA_SPEED,
+    DEFAULT_SIGMA_YAW_RATE,
+    UNKNOWN_FIX_SIGMA,
+    FusionConfig,
+)
 from tmmkit.fusion.consistency import nis_consistency
 from tmmkit.fusion.evaluate import Evaluation, evaluate_solutions, outage_drift
 from tmmkit.fusion.inputs import FusionInputs, load_inputs
@@ -217,10 +223,10 @@ def _gnss_stream(cfg: FusionConfig, m, fixes: Trajectory, outages: np.ndarray):
     if cfg.gnss_sigma is not None:
         se = sn = np.full(len(f), cfg.gnss_sigma)
     else:
-        se = f.sigma_e if f.sigma_e is not None else np.full(len(f), 5.0)
-        sn = f.sigma_n if f.sigma_n is not None else np.full(len(f), 5.0)
-    se = np.maximum(np.nan_to_num(se, nan=30.0), cfg.gnss_sigma_floor)
-    sn = np.maximum(np.nan_to_num(sn, nan=30.0), cfg.gnss_sigma_floor)
+        se = f.sigma_e if f.sigma_e is not None else np.full(len(f), DEFAULT_FIX_SIGMA)
+        sn = f.sigma_n if f.sigma_n is not None else np.full(len(f), DEFAULT_FIX_SIGMA)
+    se = np.maximum(np.nan_to_num(se, nan=UNKNOWN_FIX_SIGMA), cfg.gnss_sigma_floor)
+    sn = np.maximum(np.nan_to_num(sn, nan=UNKNOWN_FIX_SIGMA), cfg.gnss_sigma_floor)
     R = np.zeros((len(f), 2, 2))
     R[:, 0, 0], R[:, 1, 1] = se**2, sn**2
     pos = motion.position(m, lever_arm=cfg.lever_gnss, name=GNSS_STREAM)
@@ -242,7 +248,7 @@ def _odometer_streams(cfg, m, odo: OdometerSeries, cal: OdometerCorrection, t_gn
     stop = v < cfg.zero_velocity
     if cfg.use_speed:
         sv = (
-            np.full(t.size, cfg.sigma_speed or 0.1)
+            np.full(t.size, cfg.sigma_speed or DEFAULT_SIGMA_SPEED)
             if cfg.sigma_speed or v_var is None
             else np.sqrt(v_var)
         )
@@ -262,7 +268,7 @@ def _odometer_streams(cfg, m, odo: OdometerSeries, cal: OdometerCorrection, t_gn
             streams.append((zupt, t[stop], np.zeros((int(stop.sum()), 2)), R0))
     if cfg.use_yaw_rate and w is not None and "omega" in m.state_names:
         sw = (
-            np.full(t.size, cfg.sigma_yaw_rate or 0.01)
+            np.full(t.size, cfg.sigma_yaw_rate or DEFAULT_SIGMA_YAW_RATE)
             if cfg.sigma_yaw_rate or w_var is None
             else np.sqrt(w_var)
         )

@@ -43,7 +43,12 @@ from scipy.integrate import cumulative_trapezoid
 from tmmkit.errors import InputError, NumericalError
 from tmmkit.frames.geodetic import R_ecef_from_enu, ecef_to_geodetic
 from tmmkit.fusion.calibration import OdometerCorrection
-from tmmkit.fusion.config import TIGHT_ESTIMATORS, FusionConfig
+from tmmkit.fusion.config import (
+    DEFAULT_SIGMA_SPEED,
+    DEFAULT_SIGMA_YAW_RATE,
+    TIGHT_ESTIMATORS,
+    FusionConfig,
+)
 from tmmkit.fusion.graph import BorderedBanded, DriveGraph, Layout
 from tmmkit.fusion.inputs import FusionInputs
 from tmmkit.gnss.mixture import NlosMixture
@@ -421,8 +426,8 @@ def tight_from_config(
         return default
 
     settings = TightSettings(
-        sigma_speed=sigma(cfg.sigma_speed, odo.speed_var, 0.1),
-        sigma_yaw_rate=sigma(cfg.sigma_yaw_rate, odo.yaw_rate_var, 0.01),
+        sigma_speed=sigma(cfg.sigma_speed, odo.speed_var, DEFAULT_SIGMA_SPEED),
+        sigma_yaw_rate=sigma(cfg.sigma_yaw_rate, odo.yaw_rate_var, DEFAULT_SIGMA_YAW_RATE),
         sigma_up=cfg.sigma_up,
         sigma_clock=cfg.sigma_clock,
         sigma_clock_drift=cfg.sigma_clock_drift,
