@@ -10,10 +10,10 @@ Kirubarajan 2001, 5.4)
 
     L(s_R, s_Q) = 1/2 sum_k (log det S_k + nu_k' S_k^-1 nu_k)   (constants dropped),
 
-minimised over (log s_R, log s_Q) in [-LOG_LIMIT, LOG_LIMIT]^2 by Nelder-Mead from
-(log(NIS_gnss / 2), 0), NIS_gnss the mean GNSS NIS of a first pass with the configured noise
-(a first guess of s_R: exact when the innovations are the fixes' own errors), with initial
-steps of 1 in each log, at most ``MAX_EVALUATIONS`` filter passes (the first one included),
+minimised over (log s_R, log s_Q) in [-LOG_LIMIT, LOG_LIMIT]^2 by Nelder-Mead from the better
+of (0, 0) and (log(NIS_gnss / 2), 0), NIS_gnss the mean GNSS NIS of the pass at (0, 0) (a first
+guess of s_R: exact when the innovations are the fixes' own errors), with initial steps of 1
+in each log, at most ``MAX_EVALUATIONS`` filter passes (the two starts included),
 stopping when the simplex is within ``LOG_TOL`` in both logs, on the first ``TUNE_EVENTS``
 events of the run.
 Time-correlated receiver errors are not white: the likelihood then widens R and Q to what the
@@ -135,17 +135,20 @@ def tune_noise(make_filter, streams: list[tuple], x0, P0, t0: float, gnss_name: 
         cache[key] = value
         return value
 
-    nll(np.zeros(2))
+    start = np.zeros(2)
+    f0 = nll(start)
     guess = first.get("nis", math.nan) / 2.0
-    start = np.array([float(np.clip(math.log(guess), -LOG_LIMIT + 1, LOG_LIMIT - 1))
-                      if guess > 0 else 0.0, 0.0])
+    if guess > 0:
+        g = np.array([float(np.clip(math.log(guess), -LOG_LIMIT + 1, LOG_LIMIT - 1)), 0.0])
+        if nll(g) < f0:
+            start = g
     simplex = start + np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
     opt = minimize(
         nll,
         start,
         method="Nelder-Mead",
         options={"initial_simplex": simplex, "xatol": LOG_TOL, "fatol": 1e-3,
-                 "maxfev": MAX_EVALUATIONS - 1},
+                 "maxfev": MAX_EVALUATIONS - 2},
     )
     theta = opt.x
     return NoiseTuning(
