@@ -13,11 +13,11 @@ from tmmkit.fusion.evaluate import (
     compare,
     error_metrics,
     evaluate,
-    metrics_table,
     speed_vs_odometer,
 )
 from tmmkit.io.odometer import OdometerSeries
 from tmmkit.io.trajectory import LocalFrame, Trajectory
+from tmmkit.report.metrics_table import metrics_table
 
 FRAME = LocalFrame.enu(52.5, 13.37, 40.0)
 

@@ -212,7 +212,7 @@ def run_cmd(config_file, **flags):
 
 
 def print_run(console: Console, run) -> None:
-    from tmmkit.fusion.evaluate import metrics_table
+    from tmmkit.report.metrics_table import metrics_table
 
     cal = run.calibration
     console.print(

@@ -166,7 +166,7 @@ def build_report(
     by name, embedded; ``tables``: extra key-value tables by caption (e.g. the speed against the
     odometer, the run's settings); ``notes``: preformatted texts by heading.
     """
-    from tmmkit.fusion.evaluate import metrics_table
+    from tmmkit.report.metrics_table import metrics_table
 
     data = json.dumps(map_layers(layers, errors), separators=(",", ":"))
     classes = json.dumps([[i, c, (f"<= {b:g} m" if np.isfinite(b) else "worse")]
