@@ -48,3 +48,34 @@ def test_odometer_before_the_first_fix_is_skipped_and_counted(staggered):
     assert r.evaluation.comparisons["smoothed"].t[0] >= 7.5
     assert m["smoothed"]["delta2d_rmse"] < 0.10
     assert m["filtered"]["delta2d_rmse"] < 0.15
+
+
+def test_every_configurable_filter_has_a_factory():
+    """One list of filter names (fusion.config.FILTERS, the CLI's choices) and one factory each
+    (fusion.pipeline.FILTER_FACTORIES), in the same order."""
+    from tmmkit.fusion.config import FILTERS
+    from tmmkit.fusion.pipeline import FILTER_FACTORIES
+
+    assert tuple(FILTER_FACTORIES) == FILTERS
+
+
+def test_the_factories_build_the_named_filters():
+    from tmmkit import motion
+    from tmmkit.filters import EKF, UKF
+    from tmmkit.filters.augmented import AugmentedUKF
+    from tmmkit.filters.imm import IMM
+    from tmmkit.filters.particle import ParticleFilter
+    from tmmkit.filters.srukf import SquareRootUKF
+    from tmmkit.filters.upf import UnscentedParticleFilter
+    from tmmkit.fusion.config import make_config
+    from tmmkit.fusion.pipeline import make_filter
+
+    want = {"ekf": EKF, "ukf": UKF, "aukf": AugmentedUKF, "srukf": SquareRootUKF,
+            "pf": ParticleFilter, "upf": UnscentedParticleFilter, "imm": IMM}
+    m = motion.model("ctra")
+    for name, cls in want.items():
+        f = make_filter(make_config(filter=name, robust_update="huber+gate"), m)
+        assert type(f) is cls, name
+        if hasattr(f, "robust"):
+            assert f.robust.huber_k == 1.5 and f.robust.gate is not None, name
+            assert f.robust_kinds == ("position",), name

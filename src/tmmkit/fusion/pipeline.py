@@ -31,6 +31,7 @@ from tmmkit.fusion.config import (
     DEFAULT_FIX_SIGMA,
     DEFAULT_SIGMA_SPEED,
     DEFAULT_SIGMA_YAW_RATE,
+    FILTERS,
     UNKNOWN_FIX_SIGMA,
     FusionConfig,
 )
@@ -109,44 +110,82 @@ def make_filter(cfg: FusionConfig, m: motion.MotionModel):
     return f
 
 
+def _robust(cfg: FusionConfig) -> dict:
+    """The gate and Huber arguments of the Gaussian filters from ``cfg.robust_update``."""
+    return {
+        "gate": cfg.gate_probability if "gate" in cfg.robust_update else None,
+        "huber_k": cfg.huber_k if "huber" in cfg.robust_update else None,
+    }
+
+
+def _ekf(cfg, m):
+    return EKF(m, m.noise(**densities(cfg, m)), **_robust(cfg))
+
+
+def _ukf(cfg, m):
+    return UKF(m, m.noise(**densities(cfg, m)), **_robust(cfg))
+
+
+def _aukf(cfg, m):
+    from tmmkit.filters.augmented import AugmentedUKF
+
+    return AugmentedUKF(m, densities(cfg, m), **_robust(cfg))
+
+
+def _srukf(cfg, m):
+    from tmmkit.filters.srukf import SquareRootUKF
+
+    return SquareRootUKF(m, m.noise(**densities(cfg, m)), **_robust(cfg))
+
+
+def _pf(cfg, m):
+    from tmmkit.filters.particle import ParticleFilter
+
+    return ParticleFilter(m, m.noise(**densities(cfg, m)), n_particles=cfg.n_particles,
+                          seed=cfg.seed)
+
+
+def _upf(cfg, m):
+    from tmmkit.filters.upf import UnscentedParticleFilter
+
+    return UnscentedParticleFilter(
+        m, m.noise(**densities(cfg, m)), n_particles=max(50, cfg.n_particles // 10),
+        seed=cfg.seed,
+    )
+
+
+def _imm(cfg, m):
+    from tmmkit.filters.imm import IMM
+
+    models = [motion.model(name) for name in cfg.imm_models]
+    bank = [UKF(mi, mi.noise(**densities(cfg, mi)), **_robust(cfg)) for mi in models]
+    for f in bank:
+        f.robust_kinds = ROBUST_KINDS
+    M = len(bank)
+    Pi = np.full((M, M), cfg.imm_switch / max(M - 1, 1))
+    np.fill_diagonal(Pi, 1.0 - cfg.imm_switch)
+    return IMM(bank, Pi)
+
+
+FILTER_FACTORIES: dict[str, Callable] = {
+    "ekf": _ekf,
+    "ukf": _ukf,
+    "aukf": _aukf,
+    "srukf": _srukf,
+    "pf": _pf,
+    "upf": _upf,
+    "imm": _imm,
+}
+"""Filter name (``cfg.filter``, one of :data:`tmmkit.fusion.config.FILTERS`) -> factory
+``(cfg, motion model) -> filter``."""
+
+
 def _make_filter(cfg: FusionConfig, m: motion.MotionModel):
-    gate = cfg.gate_probability if "gate" in cfg.robust_update else None
-    hk = cfg.huber_k if "huber" in cfg.robust_update else None
-    Q = m.noise(**densities(cfg, m))
-    if cfg.filter == "ekf":
-        return EKF(m, Q, gate=gate, huber_k=hk)
-    if cfg.filter == "ukf":
-        return UKF(m, Q, gate=gate, huber_k=hk)
-    if cfg.filter == "aukf":
-        from tmmkit.filters.augmented import AugmentedUKF
-
-        return AugmentedUKF(m, densities(cfg, m), gate=gate, huber_k=hk)
-    if cfg.filter == "srukf":
-        from tmmkit.filters.srukf import SquareRootUKF
-
-        return SquareRootUKF(m, Q, gate=gate, huber_k=hk)
-    if cfg.filter == "pf":
-        from tmmkit.filters.particle import ParticleFilter
-
-        return ParticleFilter(m, Q, n_particles=cfg.n_particles, seed=cfg.seed)
-    if cfg.filter == "upf":
-        from tmmkit.filters.upf import UnscentedParticleFilter
-
-        return UnscentedParticleFilter(
-            m, Q, n_particles=max(50, cfg.n_particles // 10), seed=cfg.seed
-        )
-    if cfg.filter == "imm":
-        from tmmkit.filters.imm import IMM
-
-        models = [motion.model(name) for name in cfg.imm_models]
-        bank = [UKF(mi, mi.noise(**densities(cfg, mi)), gate=gate, huber_k=hk) for mi in models]
-        for f in bank:
-            f.robust_kinds = ROBUST_KINDS
-        M = len(bank)
-        Pi = np.full((M, M), cfg.imm_switch / max(M - 1, 1))
-        np.fill_diagonal(Pi, 1.0 - cfg.imm_switch)
-        return IMM(bank, Pi)
-    raise InputError(f"unknown filter {cfg.filter!r}")
+    try:
+        factory = FILTER_FACTORIES[cfg.filter]
+    except KeyError:
+        raise InputError(f"unknown filter {cfg.filter!r}; expected one of {FILTERS}") from None
+    return factory(cfg, m)
 
 
 def output_model(cfg: FusionConfig) -> motion.MotionModel:
