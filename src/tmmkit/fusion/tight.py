@@ -62,6 +62,10 @@ HELD = 1e-9
 """Prior sigma that holds the odometer calibration at its start values in the first stages."""
 
 
+_FIELDS = FusionConfig.model_fields
+"""The defaults the fusion configuration and :class:`TightSettings` share, named once there."""
+
+
 @dataclass
 class TightSettings:
     """Noise model and options of :func:`tight_adjustment` (SI units)."""
@@ -70,23 +74,23 @@ class TightSettings:
     """Odometer speed noise [m/s] (the position step sigma is sigma_speed * T)."""
     sigma_yaw_rate: float = 0.002
     """Odometer yaw-rate noise [rad/s]."""
-    sigma_up: float = 0.2
+    sigma_up: float = _FIELDS["sigma_up"].default
     """Random walk of the height [m / sqrt(s)]."""
-    sigma_clock: float = 0.5
+    sigma_clock: float = _FIELDS["sigma_clock"].default
     """Random walk of each receiver clock bias [m / sqrt(s)]."""
-    sigma_clock_drift: float = 0.1
+    sigma_clock_drift: float = _FIELDS["sigma_clock_drift"].default
     """Random walk of the clock drift [m/s / sqrt(s)]."""
     sigma_scale: float = 0.05
     """Prior sigma of the odometer scale about its start value (tiny: fixed)."""
     sigma_bias: float = 0.01
     """Prior sigma of the yaw-rate bias [rad/s] about its start value (tiny: fixed)."""
-    estimator: str = "mixture"
+    estimator: str = _FIELDS["tight_estimator"].default
     """One of :data:`tmmkit.fusion.config.TIGHT_ESTIMATORS`: 'ls' (Gaussian pseudorange
     errors), 'huber', 'bisquare' (Huber start, then redescending) or 'mixture' (Huber start,
     then the self-tuning LOS / NLOS mixture)."""
     mixture: str = "max"
     """'max' (each range in its most likely component) or 'sum' (soft responsibilities)."""
-    weighting: str = "given"
+    weighting: str = _FIELDS["tight_weighting"].default
     """A priori pseudorange sigmas: 'given' (the data's), 'elevation' or 'cn0'
     (:func:`tmmkit.gnss.spp.observation_weights`)."""
     use_speed: bool = True
@@ -431,8 +435,8 @@ def tight_from_config(
         sigma_up=cfg.sigma_up,
         sigma_clock=cfg.sigma_clock,
         sigma_clock_drift=cfg.sigma_clock_drift,
-        sigma_scale=0.05 if cfg.calibrate else HELD,
-        sigma_bias=0.01 if cfg.calibrate else HELD,
+        sigma_scale=TightSettings.sigma_scale if cfg.calibrate else HELD,
+        sigma_bias=TightSettings.sigma_bias if cfg.calibrate else HELD,
         estimator=cfg.tight_estimator,
         weighting=cfg.tight_weighting,
         use_speed=cfg.use_speed,
