@@ -47,12 +47,14 @@ from tmmkit.motion.calibrated import (
     DENSITY,
     SCALE,
     Calibrated,
+    carries,
     gyro_yaw_rate,
     odometer_speed,
 )
 
-SELF_CALIBRATING_FILTERS = ("ekf", "ukf", "aukf", "srukf")
-"""Filters that carry the calibration states (self_calibration); the others run without."""
+GAUSSIAN_FILTERS = ("ekf", "ukf", "aukf", "srukf")
+"""The Gaussian filters: they carry the calibration states (self_calibration) and take the
+noise factors of the likelihood (noise_estimation); the others run without both."""
 TUNED_BY = {"aukf": "ukf", "srukf": "ukf"}
 """Filters whose noise factors are estimated through another filter of the same model."""
 PARTICLE_FILTERS = ("pf", "upf")
@@ -118,12 +120,17 @@ def _robust(cfg: FusionConfig) -> dict:
     }
 
 
+def _noise(cfg: FusionConfig, m: motion.MotionModel):
+    """The process noise Q(x, dt) of model ``m`` with the configured densities."""
+    return m.noise(**densities(cfg, m))
+
+
 def _ekf(cfg, m):
-    return EKF(m, m.noise(**densities(cfg, m)), **_robust(cfg))
+    return EKF(m, _noise(cfg, m), **_robust(cfg))
 
 
 def _ukf(cfg, m):
-    return UKF(m, m.noise(**densities(cfg, m)), **_robust(cfg))
+    return UKF(m, _noise(cfg, m), **_robust(cfg))
 
 
 def _aukf(cfg, m):
@@ -135,13 +142,13 @@ def _aukf(cfg, m):
 def _srukf(cfg, m):
     from tmmkit.filters.srukf import SquareRootUKF
 
-    return SquareRootUKF(m, m.noise(**densities(cfg, m)), **_robust(cfg))
+    return SquareRootUKF(m, _noise(cfg, m), **_robust(cfg))
 
 
 def _pf(cfg, m):
     from tmmkit.filters.particle import ParticleFilter
 
-    return ParticleFilter(m, m.noise(**densities(cfg, m)), n_particles=cfg.n_particles,
+    return ParticleFilter(m, _noise(cfg, m), n_particles=cfg.n_particles,
                           seed=cfg.seed)
 
 
@@ -149,7 +156,7 @@ def _upf(cfg, m):
     from tmmkit.filters.upf import UnscentedParticleFilter
 
     return UnscentedParticleFilter(
-        m, m.noise(**densities(cfg, m)), n_particles=max(50, cfg.n_particles // 10),
+        m, _noise(cfg, m), n_particles=max(50, cfg.n_particles // 10),
         seed=cfg.seed,
     )
 
@@ -158,7 +165,7 @@ def _imm(cfg, m):
     from tmmkit.filters.imm import IMM
 
     models = [motion.model(name) for name in cfg.imm_models]
-    bank = [UKF(mi, mi.noise(**densities(cfg, mi)), **_robust(cfg)) for mi in models]
+    bank = [UKF(mi, _noise(cfg, mi), **_robust(cfg)) for mi in models]
     for f in bank:
         f.robust_kinds = ROBUST_KINDS
     M = len(bank)
@@ -204,7 +211,7 @@ def calibration_states(cfg: FusionConfig, m: motion.MotionModel, odo) -> tuple[b
     constant bias to ~1e-5 rad/s there (2.4e-5 on Berlin), and a bias state on top of it lets
     biased urban fixes pull it (Berlin: 12.6 / 7.8 m filtered / smoothed with it, 9.6 / 5.9 m
     without, augmented UKF; docs/fusion.md)."""
-    if odo is None or cfg.self_calibration == "none" or cfg.filter not in SELF_CALIBRATING_FILTERS:
+    if odo is None or cfg.self_calibration == "none" or cfg.filter not in GAUSSIAN_FILTERS:
         return False, False
     auto = cfg.self_calibration == "auto"
     scale = cfg.use_speed and (auto or "scale" in cfg.self_calibration)
@@ -292,7 +299,7 @@ def _odometer_streams(cfg, m, odo: OdometerSeries, cal: OdometerCorrection, t_gn
             else np.sqrt(v_var)
         )
         move = ~stop
-        if isinstance(m, Calibrated) and SCALE in m.extra:
+        if carries(m, SCALE):
             spd = odometer_speed(m, lever_arm=cfg.lever_odometer, name="odometer speed")
         else:
             spd = motion.speed(m, lever_arm=cfg.lever_odometer, name="odometer speed")
@@ -311,7 +318,7 @@ def _odometer_streams(cfg, m, odo: OdometerSeries, cal: OdometerCorrection, t_gn
             if cfg.sigma_yaw_rate or w_var is None
             else np.sqrt(w_var)
         )
-        if isinstance(m, Calibrated) and BIAS in m.extra:
+        if carries(m, BIAS):
             # the reading (omega + bias) at every epoch, and at stops also omega = 0: the stops
             # then measure the bias
             gyro = gyro_yaw_rate(m, name="odometer yaw rate")
@@ -517,7 +524,7 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun
     streams, before_start = from_start(streams, t0)
     tuning = None
     filter_cfg = cfg
-    if cfg.noise_estimation == "ml" and cfg.filter in SELF_CALIBRATING_FILTERS:
+    if cfg.noise_estimation == "ml" and cfg.filter in GAUSSIAN_FILTERS:
         say("estimating the GNSS and process noise from the filter's innovations")
         # the augmented and square-root UKFs are tuned through the plain UKF (the same model
         # and noise; on Berlin the augmented UKF's own factors are 2.83 / 0.065 against the

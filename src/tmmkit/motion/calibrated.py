@@ -92,23 +92,13 @@ class Calibrated(MotionModel):
 
     # -- process noise: blockdiag(base Q, random walks) -------------------------------------------
     def _split(self, densities: dict) -> tuple[dict, np.ndarray]:
-        unknown = set(densities) - set(self.density_names)
-        if unknown:
-            raise InputError(
-                f"{self.name} process noise: unknown density {sorted(unknown)}; "
-                f"expected {self.density_names}"
-            )
-        rw = []
-        for s in self.extra:
-            name = DENSITY[s]
-            if name not in densities:
-                raise InputError(f"{self.name} process noise: missing density [{name!r}]")
-            v = float(densities[name])
-            if not np.isfinite(v) or v < 0:
-                raise InputError(f"{self.name} process noise: {name} must be >= 0, got {v}")
-            rw.append(v * v)
+        """(the base model's densities, the random walks' q = sigma^2) from named densities,
+        checked as every model's (:meth:`MotionModel.spectral_densities`: unknown, missing or
+        negative names are errors)."""
+        Qc = np.diag(self.spectral_densities(**densities))
+        nb = len(self.base.noise_channels)
         base = {k: v for k, v in densities.items() if k not in DENSITY.values()}
-        return base, np.asarray(rw)
+        return base, Qc[nb:]
 
     def process_noise(self, dt: float, x=None, **densities: float) -> np.ndarray:
         base, q = self._split(densities)
@@ -216,6 +206,11 @@ class GyroYawRate(_CalibratedSensor):
         H = self._G(self.motion.to_common(x)) @ self.motion.to_common_jacobian(x)
         H[..., 0, self.state_index] = 1.0
         return H
+
+
+def carries(motion: MotionModel, state: str) -> bool:
+    """Whether ``motion`` is a :class:`Calibrated` model with the calibration state ``state``."""
+    return isinstance(motion, Calibrated) and state in motion.extra
 
 
 def odometer_speed(motion: Calibrated, lever_arm=None, name: str = "odometer speed"):
