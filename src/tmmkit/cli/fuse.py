@@ -12,6 +12,7 @@ from tmmkit.fusion.config import (
     FILTERS,
     GNSS_METHODS,
     MODELS,
+    SELF_CALIBRATION,
     TIGHT_ESTIMATORS,
     FusionConfig,
     load_config,
@@ -127,7 +128,7 @@ def run_options(f):
         ),
         click.option(
             "--self-calibration",
-            type=click.Choice(["auto", "none", "scale", "bias", "scale+bias"]),
+            type=click.Choice(SELF_CALIBRATION),
             help="Odometer scale / yaw-rate bias as filter states (default auto: what the "
             "odometer measures).",
         ),

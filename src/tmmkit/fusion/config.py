@@ -28,6 +28,8 @@ DEFAULT_SIGMA_SPEED = 0.1
 """[m/s] Odometer speed sigma when neither the configuration nor the data give one."""
 DEFAULT_SIGMA_YAW_RATE = 0.01
 """[rad/s] Yaw-rate sigma when neither the configuration nor the data give one."""
+SELF_CALIBRATION = ("auto", "none", "scale", "bias", "scale+bias")
+"""Values of ``self_calibration`` (the calibration states of the Gaussian filters)."""
 TIGHT_ESTIMATORS = ("ls", "huber", "bisquare", "mixture")
 """Pseudorange estimators of the tight adjustment (:mod:`tmmkit.fusion.tight`)."""
 
@@ -106,7 +108,7 @@ class FusionConfig(BaseModel):
         False, description="Also apply the odometer scale estimated from GNSS (see docs/fusion.md)."
     )
     odometer_scale: float = Field(1.0, gt=0, description="Known odometer scale correction.")
-    self_calibration: Literal["auto", "none", "scale", "bias", "scale+bias"] = Field(
+    self_calibration: Literal[SELF_CALIBRATION] = Field(
         "auto",
         description="Calibration states of the Gaussian filters: 'auto' the odometer scale when "
         "the speed is used and the yaw-rate bias when a yaw rate is used; 'none' neither.",
