@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from tmmkit.fusion.batch import batch_from_config
 from tmmkit.fusion.config import make_config
 from tmmkit.fusion.pipeline import run_fusion
 from tmmkit.simulate.drive import DriveSpec, simulate_drive
@@ -47,24 +48,38 @@ def run_cell(quality: str, scale_error: float, yaw: bool, gnss_hz: float, odo_hz
         run = run_fusion(make_config(gnss=paths["gnss"], odometer=paths["odometer"],
                                      reference=paths["reference"]))
         seconds = time.perf_counter() - t0
+        # the batch adjustment without the correlated fix-error states, for the choice of
+        # batch_correlated's default (docs/fusion.md)
+        t1 = time.perf_counter()
+        white = batch_from_config(run.config, run.inputs, run.calibration,
+                                  correlated=False).trajectory
+        white_seconds = time.perf_counter() - t1
     m = run.evaluation.metrics
-    sm = run.solutions.get("smoothed")
-    nees = None
-    if sm is not None and sm.sigma_e is not None:
-        te, tn = drive.truth_at(sm.t)
-        nees = float(np.mean(((sm.e - te) / sm.sigma_e) ** 2 + ((sm.n - tn) / sm.sigma_n) ** 2))
     fixes = drive.gnss_rmse()
+
+    def rmse_nees(tr) -> tuple[float, float | None]:
+        tr = tr.to_frame(drive.frame)
+        te, tn = drive.truth_at(tr.t)
+        de, dn = tr.e - te, tr.n - tn
+        rmse = float(np.sqrt(np.mean(de**2 + dn**2)))
+        if tr.sigma_e is None:
+            return rmse, None
+        return rmse, float(np.mean((de / tr.sigma_e) ** 2 + (dn / tr.sigma_n) ** 2))
+
     out = {
         "quality": quality, "scale_error": scale_error, "yaw_rate": yaw, "gnss_hz": gnss_hz,
         "odometer_hz": odo_hz, "duration_s": duration, "seed": seed,
-        "fixes_rmse": fixes,
-        "filtered_rmse": m["filtered"]["delta2d_rmse"],
-        "smoothed_rmse": m.get("smoothed", {}).get("delta2d_rmse"),
-        "smoothed_nees2d": nees, "seconds": seconds,
+        "fixes_rmse": fixes, "seconds": seconds, "batch_white_seconds": white_seconds,
         "model": run.info["model"], "filter": run.info["filter"],
+        "recommended": run.info["recommended"]["solution"],
     }
-    out["filtered_ratio"] = out["filtered_rmse"] / fixes
-    out["smoothed_ratio"] = out["smoothed_rmse"] / fixes if out["smoothed_rmse"] else None
+    sols = {**{k: run.solutions[k] for k in ("filtered", "smoothed", "batch")
+               if k in run.solutions}, "batch_white": white}
+    for k, tr in sols.items():
+        out[f"{k}_rmse"], out[f"{k}_nees2d"] = rmse_nees(tr)
+        out[f"{k}_ratio"] = out[f"{k}_rmse"] / fixes
+    assert abs(out["filtered_rmse"] / m["filtered"]["delta2d_rmse"] - 1) < 0.05  # same truth
+    out["recommended_ratio"] = out[f"{out['recommended']}_ratio"]
     return out
 
 
@@ -84,12 +99,14 @@ def main() -> None:
         c = run_cell(q, s, y, g, o, a.duration, seed=1000 + k)
         cells.append(c)
         print(f"{q:>5} scale {s:+.2f} yaw {'y' if y else 'n'} {g:4.0f}/{o:4.0f} Hz: fixes "
-              f"{c['fixes_rmse']:6.2f}  filtered {c['filtered_rmse']:6.2f} "
-              f"({c['filtered_ratio']:.2f})  smoothed {c['smoothed_rmse']:6.2f} "
-              f"({c['smoothed_ratio']:.2f})  NEES {c['smoothed_nees2d']:.1f}", flush=True)
+              f"{c['fixes_rmse']:6.2f} " + " ".join(
+                  f"{k} {c[k + '_rmse']:.2f} ({c[k + '_ratio']:.2f}, NEES {c[k + '_nees2d']:.1f})"
+                  for k in ("filtered", "smoothed", "batch", "batch_white") if k + "_rmse" in c)
+              + f" -> {c['recommended']}", flush=True)
     Path(a.out).write_text(json.dumps({"cells": cells}, indent=1) + "\n")
-    bad = [c for c in cells if c["smoothed_ratio"] > 1 or c["filtered_ratio"] > 1]
-    print(f"{len(bad)} of {len(cells)} cells worse than the fixes; written to {a.out}")
+    bad = [c for c in cells if c["recommended_ratio"] > 1]
+    print(f"{len(bad)} of {len(cells)} cells with the recommended solution worse than the fixes; "
+          f"written to {a.out}")
 
 
 if __name__ == "__main__":

@@ -106,7 +106,7 @@ def test_an_empty_folder_is_fine_and_a_file_is_refused(capsys, drive, tmp_path):
 def _fake_run(odometer_source, tight):
     cfg = make_config(gnss=Path("Berlin_Input.txt"))
     odo = None if odometer_source is None else SimpleNamespace(source=odometer_source)
-    info = {"feeding": "every measurement at its own time", "tight": tight}
+    info = {"feeding": "every measurement at its own time", "tight": tight, "batch": None}
     return SimpleNamespace(config=cfg, inputs=SimpleNamespace(odometer=odo), info=info)
 
 
@@ -129,6 +129,15 @@ def test_settings_of_a_real_run(drive):
     s = _settings(run_fusion(cfg))
     assert s["odometer"] == str(drive / "odometer.csv")
     assert s["tight"] == "no"  # positions, not pseudoranges: no tight adjustment
+    assert s["batch"].startswith("yes")  # fixes and an odometer: the batch adjustment runs
+
+
+def test_batch_needs_an_odometer(capsys, drive, tmp_path):
+    code, out, err = run(capsys, "fuse", "run", "--gnss", str(drive / "gnss_ll.csv"), "--batch",
+                         "--out", str(tmp_path / "o"))
+    assert code == 2 and out == ""
+    assert err == "error: batch = true needs an odometer\n"
+    assert not (tmp_path / "o").exists()
 
 
 @pytest.mark.parametrize("args", [["fuse"], ["fuse", "run"], ["fuse", "--model", "cv"]])

@@ -80,3 +80,33 @@ def test_recommended_solution_is_chosen_from_the_runs_own_sigmas():
     rec = recommend_solution({"filtered": tr(1.0), "smoothed": tr(1.0), "tight": tr(1.0)})
     assert rec["solution"] == "tight"
     assert recommend_solution({"gnss": tr(1.0)})["solution"] is None
+    # a smoothed solution whose residuals are correlated (variance inflation 19: rho 0.9) loses
+    # to a batch solution with twice its sigma and white residuals: 1.41 x sqrt(19) > 2.83
+    rec = recommend_solution({"smoothed": tr(1.0), "batch": tr(2.0)},
+                             {"smoothed": 19.0, "batch": 1.0})
+    assert rec["solution"] == "batch"
+    assert rec["rms_sigma_2d_inflated"]["smoothed"] == pytest.approx(np.sqrt(2.0 * 19.0))
+
+
+def test_the_batch_adjustment_is_a_solution(run_and_drive):
+    # the robust batch adjustment of the fixes (tmmkit.fusion.batch) runs by default with an
+    # odometer: it finds the receiver's correlated error and carries it as states, recovers the
+    # scale and beats the fixes (1.24 m against 1.65 m; filtered 1.40, smoothed 1.27)
+    run, drive, out = run_and_drive
+    m = run.evaluation.metrics
+    b = run.info["batch"]
+    assert m["batch"]["delta2d_rmse"] < 0.8 * m["gnss"]["delta2d_rmse"]  # 0.75 measured
+    assert b["correlated_states"] and b["fix_error_structure"]["significant"]
+    assert abs(b["odometer_scale"] - 1 / 1.03) < max(3 * b["odometer_scale_std"], 0.003)
+    tr = run.solutions["batch"].to_frame(drive.frame)
+    te, tn = drive.truth_at(tr.t)
+    nees = np.mean(((tr.e - te) / tr.sigma_e) ** 2 + ((tr.n - tn) / tr.sigma_n) ** 2)
+    # 10.7 measured: on 90 s without a yaw rate the structure function finds tau 1.9 s for the
+    # true 10 s (the odometer's drift terms compete with it), so the sigmas are optimistic;
+    # the smoothed solution's NEES on this drive is ~20
+    assert 0.3 < nees < 15.0
+    write_outputs(run, out / "b")
+    doc = json.loads((out / "b" / "metrics.json").read_text())
+    assert doc["batch"]["delta2d_rmse"] == pytest.approx(m["batch"]["delta2d_rmse"])
+    assert doc["run"]["batch"]["iterations"] == b["iterations"]
+    assert "batch adjustment of the fixes" in (out / "b" / "report.html").read_text()

@@ -1,8 +1,10 @@
 """``tmmkit demo``: the main job on bundled real data.
 
 1. the Berlin Potsdamer Platz drive (smartLoc, TU Chemnitz, CC BY-SA 4.0): plain and robust GNSS
-   fixes from the raw pseudoranges, fused with the odometer (CTRA augmented UKF with robust updates and
-   smoothing), then the tight adjustment of pseudoranges and odometer, against the ground truth;
+   fixes from the raw pseudoranges, fused with the odometer with the defaults of ``tmmkit fuse``
+   (CTRA UKF with the odometer scale as a state, noise levels from the data, robust updates and
+   smoothing), the robust batch adjustment of the fixes and the odometer, and the tight
+   adjustment of pseudoranges and odometer, against the ground truth;
 2. the robust suite on the thesis's levelling network (appendix 2) and on Brownlee's stack loss.
 """
 
@@ -73,10 +75,9 @@ def berlin_table(console: Console) -> None:
         "demo",
         gnss=data.path("berlin", "Berlin_Potsdamer_Platz_Input.txt"),
         reference=data.path("berlin", "Berlin_Potsdamer_Platz_GT.txt"),
-        model="ctra",
-        filter="aukf",
-    )
-    steps = ["reading", "calibrating", "filtering", "smoothing", "tight", "evaluating"]
+    )  # the defaults of `tmmkit fuse`: what a user gets is what the demo shows
+    steps = ["reading", "calibrating", "noise", "filtering", "smoothing", "batch", "tight",
+             "evaluating"]
     with Progress(console=console, transient=True) as progress:
         task = progress.add_task("Berlin drive", total=len(steps))
 

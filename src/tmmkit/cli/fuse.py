@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import click
 from rich.console import Console
 from rich.table import Table
@@ -44,6 +46,7 @@ FLAG_KEYS = (
     "odometer_gain",
     "tight",
     "tight_estimator",
+    "batch",
 )
 
 
@@ -133,6 +136,12 @@ def run_options(f):
             "odometer measures).",
         ),
         click.option(
+            "--batch/--no-batch",
+            default=None,
+            help="Also adjust the fixes and the odometer together (robust batch adjustment; "
+            "default: when an odometer is given).",
+        ),
+        click.option(
             "--tight/--no-tight",
             default=None,
             help="Also adjust pseudoranges and odometer together (default: when both given).",
@@ -212,6 +221,59 @@ def run_cmd(config_file, **flags):
         )
 
 
+@fuse.command(
+    "batch",
+    epilog="Example:\n\n\b\n  tmmkit fuse batch examples/fuse/drives.txt --out survey1\n"
+    "  tmmkit fuse batch DRIVES_FOLDER --out survey2 --scheduler tcp://127.0.0.1:8786\n",
+)
+@click.argument("drives", nargs=-1, required=True, type=click.Path())
+@click.option("--out", required=True, type=click.Path(file_okay=False),
+              help="Survey folder: one sub-folder per drive, summary.csv/.md, index.html.")
+@click.option("--scheduler", help="Address of a Dask scheduler (tcp://HOST:8786); default: "
+              "local processes.")
+@click.option("--workers", type=click.IntRange(min=1),
+              help="Local processes (default: the cores available).")
+@click.option("--model", type=click.Choice(MODELS), help="Motion model for every drive.")
+@click.option("--filter", "filter", type=click.Choice(FILTERS), help="Filter for every drive.")
+@click.option("--crs", help="'local' or an EPSG code, for every drive.")
+@click.option("--gnss-method", type=click.Choice(GNSS_METHODS),
+              help="Estimator of the fixes from pseudoranges.")
+@click.option("--tight/--no-tight", default=None, help="Tight adjustment where possible.")
+def batch_cmd(drives, out, scheduler, workers, **overrides):
+    """Fuse many drives: DRIVES are drive folders (fuse.toml, or gnss.* / odometer.* /
+    reference.* files), fusion TOML files, folders of drives or list files (.txt: one path per
+    line). A drive that fails is listed with its error; the others go on. Exit code: 0 when
+    every drive was fused, else the worst drive's (2 bad input, 3 numerical trouble)."""
+    from tmmkit.fusion.drives import find_drives, fuse_drive
+    from tmmkit.io.atomic import make_folder
+    from tmmkit.parallel import run_tasks
+    from tmmkit.report.survey import write_summary
+
+    out = Path(out)
+    tasks = find_drives([Path(d) for d in drives], out, **overrides)
+    make_folder(out, f"--out {out}")
+    rows = run_tasks(fuse_drive, tasks, scheduler=scheduler, workers=workers,
+                     description=f"{len(tasks)} drives")
+    paths = write_summary(rows, out)
+    console = make_console()
+    table = Table(title=f"{len(rows)} drives", title_justify="left")
+    rmse_cols = sorted({k for r in rows for k in r if k.startswith("rmse_2d_")})
+    for col in ("drive", "status", "recommended", *(c[8:] for c in rmse_cols), "seconds"):
+        table.add_column(col, justify="left" if col in ("drive", "status", "recommended")
+                         else "right")
+    for r in rows:
+        table.add_row(r["drive"], r["status"], r.get("recommended") or "",
+                      *(f"{r[c]:.2f}" if c in r else "" for c in rmse_cols),
+                      f"{r['seconds']:.1f}")
+    console.print(table)
+    for r in rows:
+        if r["status"] != "ok":
+            console.print(f"failed: {r['drive']}: {r['error']}", markup=False)
+    console.print(f"wrote {paths['csv']}, {paths['md'].name}, {paths['index'].name} "
+                  "(open index.html)", markup=False)
+    return max(r["exit_code"] for r in rows)
+
+
 def print_run(console: Console, run) -> None:
     from tmmkit.report.metrics_table import metrics_table
 
@@ -252,6 +314,18 @@ def print_run(console: Console, run) -> None:
             f"consistency: GNSS NIS mean {g['nis_mean']:.2f} (expected {g['dim']}), "
             f"{100 * g['outside_95']:.0f} % outside its 95 % band"
         )
+    batch = run.info.get("batch")
+    if batch:
+        st = batch["fix_error_structure"]
+        console.print(
+            f"batch: {batch['iterations']} iterations"
+            f"{'' if batch['converged'] else ' (not converged)'}, "
+            f"{100 * batch['share_downweighted']:.0f} % of the fixes down-weighted; fix error "
+            + (f"white {st['sigma_white']:.2f} m + correlated {st['sigma_correlated']:.2f} m "
+               f"(tau {st['tau']:.0f} s) as states" if batch["correlated_states"] else "white")
+            + f"; odometer scale {batch['odometer_scale']:.5f} +- "
+            f"{batch['odometer_scale_std']:.5f}"
+        )
     tight = run.info.get("tight")
     if tight:
         console.print(
@@ -267,8 +341,9 @@ def print_run(console: Console, run) -> None:
     rec = run.info.get("recommended") or {}
     if rec.get("solution"):
         console.print(
-            f"recommended: {rec['solution']} (smallest RMS of its own 2D sigma, "
-            f"{rec['rms_sigma_2d'][rec['solution']]:.2f} m; chosen without the reference)"
+            f"recommended: {rec['solution']} (smallest RMS of its own 2D sigma, inflated for "
+            f"correlated residuals: {rec['rms_sigma_2d_inflated'][rec['solution']]:.2f} m; "
+            "chosen without the reference)"
         )
     if run.evaluation is not None:
         console.print(metrics_table(run.evaluation.metrics), markup=False)
@@ -325,8 +400,8 @@ def compare_cmd(config_file, models, filters, **flags):
             col, justify="right" if col not in ("model", "filter", "solution") else "left"
         )
     first = rows[0][2].evaluation.metrics
-    for key in ("gnss", "gnss_robust", "tight"):
-        # the tight adjustment starts from each run's smoothed track and ends where the first did
+    for key in ("gnss", "gnss_robust", "batch", "tight"):
+        # the adjustments start from each run's smoothed track and end where the first did
         if key in first:
             mt = first[key]
             table.add_row("-", "-", key, *(f"{mt[k]:.2f}" for k in DELTA2D_STATS))

@@ -34,16 +34,28 @@ Solved by Gauss-Newton on block-tridiagonal normal equations with a border of tw
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.stats import chi2
 
 from tmmkit.errors import InputError, NumericalError
 from tmmkit.frames.rotations import lever_offset
-from tmmkit.fusion.config import DEFAULT_FIX_SIGMA
+from tmmkit.fusion.calibration import OdometerCorrection
+from tmmkit.fusion.config import (
+    DEFAULT_FIX_SIGMA,
+    DEFAULT_SIGMA_SPEED,
+    DEFAULT_SIGMA_YAW_RATE,
+    FusionConfig,
+)
 from tmmkit.fusion.graph import HEADING_PRIOR, BorderedBanded, Rows
-from tmmkit.fusion.tight import TightSettings, odometer_increments
+from tmmkit.fusion.inputs import FusionInputs
+from tmmkit.fusion.tight import (
+    TightSettings,
+    calibration_and_levers,
+    odometer_increments,
+    odometer_sigma,
+)
 from tmmkit.io.odometer import OdometerSeries
 from tmmkit.io.trajectory import Trajectory
 from tmmkit.motion.angles import wrap
@@ -53,6 +65,9 @@ HUBER_2D = float(np.sqrt(chi2.ppf(0.95, 2)))
 """Huber's constant for a whitened 2D fix residual: the 95 % point of chi with 2 dof."""
 REJECT_ALPHA = 1e-4
 """Fixes beyond the (1 - REJECT_ALPHA) point of chi with 2 dof get weight 0 in the last stage."""
+VCE_MIN_FACTOR = 1e-3
+"""Smallest variance factor c_g (an exact fit -- noise-free data -- would drive it to 0 and the
+weights to infinity): 1e-3 of the a priori sigma, 1.5 mm for a 1.5 m fix."""
 GROUPS = ("fixes", "speed", "yaw_rate", "correlated")
 """The variance components, in the order of :attr:`BatchResult.variance_factors`."""
 
@@ -105,6 +120,9 @@ class BatchResult:
     trajectory: Trajectory
     weights: np.ndarray
     """Robust weight of each fix in [0, 1]."""
+    residuals: np.ndarray
+    """(E, 2) standardised fix residuals (model - fix) / (c_fix sigma) in e, n: the white
+    part where the correlated states are carried."""
     scale: float
     scale_std: float
     yaw_rate_bias: float
@@ -128,7 +146,17 @@ class BatchResult:
             "variance_factors": self.variance_factors,
             "redundancy": self.redundancy,
             "share_downweighted": float(np.mean(self.weights < 0.5)),
+            "correlated_states": self.correlated_states,
+            "fix_error_structure": {
+                k: v for k, v in (self.extras.get("fix_error_structure") or {}).items()
+                if k in ("sigma_white", "sigma_correlated", "tau", "significant")
+            },
         }
+
+    @property
+    def correlated_states(self) -> bool:
+        """Whether the fixes' time-correlated error was carried as Gauss-Markov states."""
+        return bool((self.extras.get("fix_error_structure") or {}).get("significant"))
 
 
 class _Graph:
@@ -219,12 +247,16 @@ class _Graph:
 
     def fix_distances(self, x, c):
         """Whitened 2D residuals d_k of the fixes (chi with 2 dof for a good fix)."""
+        return np.hypot(*self.fix_residuals(x, c).T)
+
+    def fix_residuals(self, x, c) -> np.ndarray:
+        """(E, 2) standardised fix residuals (model - fix) / (c_fix sigma_fix)."""
         th = x[self.col(2)]
         de, dn = lever_offset(th, self.lever)
         r = np.column_stack([x[self.col(0)] + de, x[self.col(1)] + dn]) - self.z
         if self.gm is not None:
             r = r + np.column_stack([x[self.col(3)], x[self.col(4)]])
-        return np.hypot(*(r / (c["fixes"] * self.sig_fix)).T)
+        return r / (c["fixes"] * self.sig_fix)
 
 
 START_WINDOW = 10.0
@@ -317,7 +349,7 @@ def batch_adjustment(
     if cfg.correlated and cov_v.sum() >= 10:
         structure = fix_error_structure(g, x, wf)
         if structure["significant"]:
-            white = structure["sigma_white"]
+            white = max(structure["sigma_white"], VCE_MIN_FACTOR * float(np.median(g.sig_fix)))
             g2 = _Graph(fixes, g.D, g.W, cov_v, cov_w, g.lever, cfg, g.scale0, g.bias0, h0,
                         gm=(structure["tau"], structure["sigma_correlated"]))
             g2.sig_fix = g.sig_fix * white / float(np.median(g.sig_fix))
@@ -358,7 +390,7 @@ def _adjust(g: _Graph, x, c, wf, cfg) -> tuple:
                 if not vce or name not in cfg.variance_components or redundancy[name] < 1.0:
                     continue
                 ratio = float(fw[rows] @ fw[rows]) / redundancy[name]
-                c_new = c[name] * np.sqrt(ratio)
+                c_new = max(c[name] * np.sqrt(ratio), VCE_MIN_FACTOR)
                 change = max(change, abs(c_new / c[name] - 1.0))
                 c[name] = c_new
             d = g.fix_distances(x, c)
@@ -508,6 +540,7 @@ def _result(g: _Graph, x, wf, c, redundancy, fixes: Trajectory, it, converged) -
     return BatchResult(
         trajectory=tr,
         weights=wf,
+        residuals=g.fix_residuals(x, c),
         scale=float(x[g.iscale]),
         scale_std=float(np.sqrt(border[0, 0])),
         yaw_rate_bias=float(x[g.ibias]),
@@ -516,4 +549,45 @@ def _result(g: _Graph, x, wf, c, redundancy, fixes: Trajectory, it, converged) -
         redundancy=redundancy,
         iterations=it,
         converged=converged,
+    )
+
+
+def batch_from_config(
+    cfg: FusionConfig,
+    inputs: FusionInputs,
+    cal: OdometerCorrection,
+    keep: np.ndarray | None = None,
+    start: Trajectory | None = None,
+    **overrides,
+) -> BatchResult:
+    """:func:`batch_adjustment` with the settings of a fusion run: the fixes the filter used
+    (the robust ones where computed; ``keep`` masks the outages), the odometer sigmas as the
+    filters use them, ``cfg.gnss_sigma`` as the fixes' sigma where given, the calibration
+    ``cal`` as start, ``cfg.batch_correlated`` for the Gauss-Markov fix-error states;
+    ``overrides``: further :class:`BatchSettings` fields.
+
+    The start comes from the fixes themselves (``start`` None, the pipeline's choice), not
+    from the filter: on simulated drives where the smoother had diverged (30 m fixes, no yaw
+    rate: 126 m) a start from it left the batch at 87.5 m against 29.5 m from the fixes
+    (fixes 36.2 m), and nowhere was it better (Berlin 9.16 / 9.17 m; docs/fusion.md)."""
+    odo = inputs.odometer
+    fixes = inputs.fixes if keep is None else inputs.fixes.take(keep)
+    settings = BatchSettings(
+        sigma_speed=odometer_sigma(cfg.sigma_speed, None if odo is None else odo.speed_var,
+                                   DEFAULT_SIGMA_SPEED),
+        sigma_yaw_rate=odometer_sigma(cfg.sigma_yaw_rate,
+                                      None if odo is None else odo.yaw_rate_var,
+                                      DEFAULT_SIGMA_YAW_RATE),
+        fix_sigma=cfg.gnss_sigma,
+        use_speed=cfg.use_speed,
+        use_yaw_rate=cfg.use_yaw_rate,
+        correlated=cfg.batch_correlated,
+    )
+    settings = replace(settings, **overrides)
+    return batch_adjustment(
+        fixes,
+        odo,
+        settings=settings,
+        **calibration_and_levers(cfg, cal),
+        start=start,
     )

@@ -84,6 +84,17 @@ class FusionConfig(BaseModel):
     huber_k: float = Field(1.5, gt=0)
     gate_probability: float = Field(0.9999, gt=0, lt=1)
 
+    batch: bool | None = Field(
+        None,
+        description="Also adjust the fixes and the odometer together (robust batch adjustment "
+        "with self-calibration and noise from the data, tmmkit.fusion.batch); None: whenever an "
+        "odometer is given.",
+    )
+    batch_correlated: bool = Field(
+        True,
+        description="Batch adjustment: estimate the fixes' time-correlated error and carry it "
+        "as Gauss-Markov states where it is significant (docs/fusion.md).",
+    )
     tight: bool | None = Field(
         None,
         description="Also adjust the pseudoranges and the odometer together (robust batch "

@@ -66,7 +66,21 @@ def _settings(run: FusionRun) -> dict:
     d["odometer"] = (odo.source or "given") if odo is not None else "none"
     tight = run.info.get("tight")
     d["tight"] = f"yes ({tight['estimator']})" if tight else "no"
+    batch = run.info.get("batch")
+    d["batch"] = ("yes" + (" (correlated fix errors as states)" if batch["correlated_states"]
+                           else "")) if batch else "no"
     return {k: (", ".join(map(str, v)) if isinstance(v, list | tuple) else v) for k, v in d.items()}
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    """A nested dict as one level of "outer inner" keys (for a key-value table)."""
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k} "))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
 
 
 def metrics_document(run: FusionRun) -> dict:
@@ -128,9 +142,12 @@ def write_outputs(run: FusionRun, out_dir: str | os.PathLike[str]) -> dict[str, 
             tables["recommended solution (from the run's own sigmas)"] = {
                 "solution": rec["solution"],
                 **{f"RMS 2D sigma {k} [m]": v for k, v in rec["rms_sigma_2d"].items()},
+                **{f"variance inflation {k}": v for k, v in rec["variance_inflation"].items()},
             }
         if run.info.get("self_calibration"):
             tables["self-calibration (filter states)"] = run.info["self_calibration"]
+        if run.info.get("batch"):
+            tables["batch adjustment of the fixes"] = _flat(run.info["batch"])
         if run.info.get("noise_estimation"):
             tables["noise from the data"] = run.info["noise_estimation"]
         for stream, c in (run.info.get("consistency") or {}).items():

@@ -4,9 +4,10 @@ Data flow: :func:`tmmkit.fusion.inputs.load_inputs` (readers, robust SPP) -> mea
 (GNSS positions with their sigmas, odometer speed and yaw rate, zero-velocity / zero-rate at
 stops) -> a filter of :mod:`tmmkit.filters` over a motion model of :mod:`tmmkit.motion` ->
 smoother, after an odometer calibration (scale, yaw-rate bias) by a robust fit of the
-dead-reckoned path to the fixes -> (with pseudoranges and an odometer) the tight adjustment of
-both, started from the smoothed track (:mod:`tmmkit.fusion.tight`) -> evaluation against the
-reference (:mod:`tmmkit.fusion.evaluate`).
+dead-reckoned path to the fixes -> (with an odometer) the robust batch adjustment of the
+fixes and the odometer (:mod:`tmmkit.fusion.batch`, started from the fixes) and (with
+pseudoranges) the tight adjustment of both, started from the smoothed track
+(:mod:`tmmkit.fusion.tight`) -> evaluation against the reference (:mod:`tmmkit.fusion.evaluate`).
 
 Every measurement is fed at its own time stamp (``resample="none"``, the default: no
 interpolation error, no information lost); ``resample="cubic"`` (the thesis's choice) or
@@ -26,6 +27,7 @@ from tmmkit import motion
 from tmmkit.errors import InputError, TmmkitError
 from tmmkit.filters import EKF, UKF, MeasurementSequence, smooth
 from tmmkit.filters.result import DOWNWEIGHTED, GATED, FilterResult
+from tmmkit.fusion.batch import batch_from_config
 from tmmkit.fusion.calibration import OdometerCorrection, calibrate_by_dead_reckoning
 from tmmkit.fusion.config import (
     DEFAULT_FIX_SIGMA,
@@ -35,7 +37,7 @@ from tmmkit.fusion.config import (
     UNKNOWN_FIX_SIGMA,
     FusionConfig,
 )
-from tmmkit.fusion.consistency import nis_consistency
+from tmmkit.fusion.consistency import lag1_correlation, nis_consistency, variance_inflation
 from tmmkit.fusion.evaluate import Evaluation, evaluate_solutions, outage_drift
 from tmmkit.fusion.inputs import FusionInputs, load_inputs
 from tmmkit.fusion.noise_tuning import scaled_streams, tune_noise
@@ -463,6 +465,14 @@ def trajectory_from(
     return tr
 
 
+def wants_batch(cfg: FusionConfig, inputs: FusionInputs) -> bool:
+    """Whether the run adds the batch adjustment of the fixes: as configured, or (``batch =
+    None``) whenever an odometer is given."""
+    if cfg.batch and inputs.odometer is None:
+        raise InputError("batch = true needs an odometer")
+    return inputs.odometer is not None if cfg.batch is None else bool(cfg.batch)
+
+
 def wants_tight(cfg: FusionConfig, inputs: FusionInputs) -> bool:
     """Whether the run adds the tight adjustment: as configured, or (``tight = None``) whenever
     pseudoranges and an odometer are given."""
@@ -481,6 +491,7 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun
     fixes = inputs.fixes
     odo = inputs.odometer
     m = filter_model(cfg, odo)
+    with_batch, with_tight = wants_batch(cfg, inputs), wants_tight(cfg, inputs)
     outages = outage_windows(cfg, fixes.t)
     if outages.size and outside(fixes.t, outages).sum() < 2:
         raise InputError(
@@ -557,25 +568,30 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun
     solutions["filtered"] = trajectory_from(res, m, inputs.frame, False, "filtered")
     if smoothing:
         solutions["smoothed"] = trajectory_from(res, m, inputs.frame, True, "smoothed")
-    tight_info = None
-    if wants_tight(cfg, inputs):
-        say("adjusting the pseudoranges and the odometer together (tight)")
-        start = solutions["smoothed" if smoothing else "filtered"]
+    adjust = {
+        "batch": (with_batch, cfg.batch, "fixes",
+                  lambda: batch_from_config(cfg, inputs, cal, outside(fixes.t, outages))),
+        "tight": (with_tight, cfg.tight, "pseudoranges",
+                  lambda: tight_from_config(cfg, inputs,
+                                            solutions["smoothed" if smoothing else "filtered"],
+                                            cal, outside(inputs.epochs.t, outages))),
+    }
+    adjusted: dict = {}
+    for name, (wanted, asked, what, run_it) in adjust.items():
+        if not wanted:
+            continue
+        say(f"adjusting the {what} and the odometer together ({name})")
         try:
-            tight = tight_from_config(cfg, inputs, start, cal, outside(inputs.epochs.t, outages))
+            adjusted[name] = run_it()
         except TmmkitError as e:
-            if cfg.tight:  # asked for: the run fails with the reason
+            if asked:  # asked for: the run fails with the reason
                 raise
-            tight = None
-            notes.append(f"tight adjustment left out: {e}")
-        if tight is not None:
-            solutions["tight"] = tight.trajectory
-            tight_info = tight.summary()
-            if not tight.converged:
-                notes.append(
-                    f"tight adjustment: not converged in {tight.iterations} iterations "
-                    "(the result is the last iterate)"
-                )
+            notes.append(f"{name} adjustment left out: {e}")
+            continue
+        solutions[name] = adjusted[name].trajectory
+        if not adjusted[name].converged:
+            notes.append(f"{name} adjustment: not converged in {adjusted[name].iterations} "
+                         "iterations (the result is the last iterate)")
     evaluation = drift = None
     if inputs.reference is not None:
         say("evaluating against the reference")
@@ -586,11 +602,12 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun
             "gnss": tuple(lev_ref - np.asarray(cfg.lever_gnss)),
             "gnss_robust": tuple(lev_ref - np.asarray(cfg.lever_gnss)),
             "tight": tuple(lev_ref),
+            "batch": tuple(lev_ref),
         }
         evaluation = evaluate_solutions(solutions, inputs.reference, lever_arms=levers)
         if outages.size:
             key = "smoothed" if smoothing else "filtered"
-            keys = ("filtered", key) + (("tight",) if "tight" in solutions else ())
+            keys = ("filtered", key, *(k for k in ("batch", "tight") if k in solutions))
             drift = {k: outage_drift(evaluation.comparisons[k], outages) for k in keys}
     info = {
         "seconds": time.perf_counter() - t_start,
@@ -605,12 +622,13 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun
         "notes": notes,
         "n_gated": int((res.status == GATED).sum()),
         "n_downweighted": int((res.status == DOWNWEIGHTED).sum()),
-        "tight": tight_info,
+        **{name: r.summary() if (r := adjusted.get(name)) else None for name in adjust},
         "skipped_before_start": before_start,
         "self_calibration": self_calibration_summary(res, m, smoothing, cal),
         "noise_estimation": None if tuning is None else tuning.as_dict(),
         "consistency": consistency,
-        "recommended": recommend_solution(solutions),
+        "recommended": recommend_solution(solutions, whiteness_inflation(
+            consistency, adjusted.get("batch"), adjusted.get("tight"))),
     }
     return FusionRun(cfg, inputs, solutions, evaluation, cal, res, outages, drift, info)
 
@@ -639,15 +657,38 @@ def self_calibration_summary(
     return out
 
 
-RECOMMENDABLE = ("tight", "smoothed", "filtered")
+RECOMMENDABLE = ("tight", "batch", "smoothed", "filtered")
 """Solutions that can be recommended, in the order of preference on equal sigmas."""
 
 
-def recommend_solution(solutions: dict[str, Trajectory]) -> dict:
-    """The solution to use, from the run's own covariances (never from the reference): the
-    one with the smallest RMS of its 2D sigma sqrt(sigma_e^2 + sigma_n^2) over its epochs,
-    among the tight, smoothed and filtered solutions that carry sigmas."""
-    rms = {}
+def whiteness_inflation(consistency: dict, batch=None, tight=None) -> dict[str, float]:
+    """Per solution, the variance factor by which its own sigmas are too small if it took
+    time-correlated errors as white (:func:`tmmkit.fusion.consistency.variance_inflation` of
+    the lag-one correlation of its standardised GNSS residuals): the filter's GNSS innovations
+    for the filtered and smoothed solutions, the batch adjustment's fix residuals (outliers
+    left out), the tight adjustment's pseudorange residuals (per satellite)."""
+    out = {}
+    g = consistency.get(GNSS_STREAM)
+    if g is not None:
+        out["filtered"] = out["smoothed"] = g["variance_inflation"]
+    if batch is not None:
+        r = np.where((batch.weights >= 0.5)[:, None], batch.residuals, np.nan)
+        out["batch"] = variance_inflation(lag1_correlation(r))
+    if tight is not None:
+        r = np.where(tight.residuals != 0.0, tight.residuals, np.nan)
+        out["tight"] = variance_inflation(lag1_correlation(r))
+    return out
+
+
+def recommend_solution(solutions: dict[str, Trajectory],
+                       inflation: dict[str, float] | None = None) -> dict:
+    """The solution to use, from the run's own covariances and consistency (never from the
+    reference): the one with the smallest RMS of its 2D sigma sqrt(sigma_e^2 + sigma_n^2)
+    over its epochs, times the square root of its ``inflation`` (:func:`whiteness_inflation`;
+    1 where not given), among the tight, batch, smoothed and filtered solutions that carry
+    sigmas."""
+    inflation = inflation or {}
+    rms, score = {}, {}
     for name in RECOMMENDABLE:
         tr = solutions.get(name)
         if tr is None or tr.sigma_e is None or tr.sigma_n is None:
@@ -655,11 +696,14 @@ def recommend_solution(solutions: dict[str, Trajectory]) -> dict:
         v = tr.sigma_e**2 + tr.sigma_n**2
         if np.all(np.isfinite(v)):
             rms[name] = float(np.sqrt(np.mean(v)))
+            score[name] = rms[name] * math.sqrt(inflation.get(name, 1.0))
     if not rms:
         return {"solution": None, "rule": "no solution with sigmas"}
-    best = min(rms, key=lambda k: (rms[k], RECOMMENDABLE.index(k)))
+    best = min(score, key=lambda k: (score[k], RECOMMENDABLE.index(k)))
     return {
         "solution": best,
-        "rule": "smallest RMS of the solution's own 2D sigma",
+        "rule": "smallest RMS of the solution's own 2D sigma, inflated for correlated residuals",
         "rms_sigma_2d": rms,
+        "variance_inflation": {k: inflation.get(k, 1.0) for k in rms},
+        "rms_sigma_2d_inflated": score,
     }

@@ -406,6 +406,23 @@ def _result(g, x, wf, shift, mix, cfg, start, frame, scale, it, converged, trace
     )
 
 
+def odometer_sigma(given: float | None, var: np.ndarray | None, default: float) -> float:
+    """The sigma of an odometer channel for a batch adjustment: the configured one, else the
+    root of the median variance the data give, else ``default`` (units of the channel)."""
+    if given:
+        return float(given)
+    if var is not None and np.isfinite(var).any():
+        return float(np.sqrt(np.nanmedian(var)))
+    return default
+
+
+def calibration_and_levers(cfg: FusionConfig, cal: OdometerCorrection) -> dict:
+    """The keyword arguments a batch adjustment of a fusion run takes from it: the start
+    values of the odometer scale and yaw-rate bias (``cal``) and the lever arms [m]."""
+    return {"scale0": cal.scale, "bias0": cal.yaw_rate_bias, "lever_gnss": cfg.lever_gnss,
+            "lever_odometer": cfg.lever_odometer}
+
+
 def tight_from_config(
     cfg: FusionConfig,
     inputs: FusionInputs,
@@ -422,16 +439,9 @@ def tight_from_config(
     if inputs.epochs is None or odo is None:
         raise InputError("the tight adjustment needs pseudoranges and an odometer")
 
-    def sigma(given, var, default):
-        if given:
-            return float(given)
-        if var is not None and np.isfinite(var).any():
-            return float(np.sqrt(np.nanmedian(var)))
-        return default
-
     settings = TightSettings(
-        sigma_speed=sigma(cfg.sigma_speed, odo.speed_var, DEFAULT_SIGMA_SPEED),
-        sigma_yaw_rate=sigma(cfg.sigma_yaw_rate, odo.yaw_rate_var, DEFAULT_SIGMA_YAW_RATE),
+        sigma_speed=odometer_sigma(cfg.sigma_speed, odo.speed_var, DEFAULT_SIGMA_SPEED),
+        sigma_yaw_rate=odometer_sigma(cfg.sigma_yaw_rate, odo.yaw_rate_var, DEFAULT_SIGMA_YAW_RATE),
         sigma_up=cfg.sigma_up,
         sigma_clock=cfg.sigma_clock,
         sigma_clock_drift=cfg.sigma_clock_drift,
@@ -450,10 +460,7 @@ def tight_from_config(
         odo,
         start,
         settings=settings,
-        scale0=cal.scale,
-        bias0=cal.yaw_rate_bias,
-        lever_gnss=cfg.lever_gnss,
-        lever_odometer=cfg.lever_odometer,
+        **calibration_and_levers(cfg, cal),
         gnss_mask=gnss_mask,
         height0=float(np.median(h)) if h.size else None,
     )

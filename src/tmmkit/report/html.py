@@ -28,7 +28,9 @@ ERROR_CLASSES = ((2.0, "#1a9850"), (5.0, "#91cf60"), (10.0, "#fee08b"), (20.0, "
                  (50.0, "#d73027"), (float("inf"), "#7b3294"))
 """(upper bound [m], colour) of the 2D-error colour classes of the map."""
 LAYER_COLOURS = {"reference": "#000000", "gnss": "#d62728", "gnss_robust": "#ff7f0e",
-                 "filtered": "#1f77b4", "smoothed": "#2ca02c", "tight": "#9467bd"}
+                 "filtered": "#1f77b4", "smoothed": "#2ca02c", "batch": "#8c564b",
+                 "tight": "#9467bd"}
+"""Colour of each solution, in the map and in the plots (matplotlib's tab10 shades)."""
 OSM_URL = "https://tile.openstreetmap.org/{z}/{x}/{y}.png"
 
 

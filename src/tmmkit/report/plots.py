@@ -18,9 +18,7 @@ import numpy as np
 
 from tmmkit.io.atomic import atomic_path
 from tmmkit.io.trajectory import Trajectory
-
-COLOURS = {"reference": "black", "gnss": "tab:red", "gnss_robust": "tab:orange",
-           "filtered": "tab:blue", "smoothed": "tab:green", "tight": "tab:purple"}
+from tmmkit.report.html import LAYER_COLOURS
 
 
 def _figure(rows: int = 1, height: float = 4.5, **kw):
@@ -45,7 +43,7 @@ def _save(fig, path: str | os.PathLike[str]) -> Path:
 
 
 def _colour(name: str, j: int) -> str:
-    return COLOURS.get(name, f"C{(j + 4) % 10}")
+    return LAYER_COLOURS.get(name, f"C{(j + 4) % 10}")
 
 
 def plot_tracks(path: str | os.PathLike[str], layers: dict[str, Trajectory]) -> Path | None:
