@@ -40,6 +40,11 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "robust",
         "Robust estimation and outlier detection on a regression or a geodetic network.",
     ),
+    "simulate": (
+        "tmmkit.cli.simulate",
+        "simulate",
+        "Survey design by simulation: the trajectory precision from photogrammetry alone.",
+    ),
 }
 """command name -> (module, attribute, short help): a sub-command's module is imported only
 when the command runs or shows its help, so ``tmmkit --help`` and ``--version`` import neither
@@ -85,7 +90,7 @@ class LazyGroup(click.Group):
 @click.version_option(__version__, prog_name="tmmkit")
 def cli() -> None:
     """Integrated Terrestrial Mobile Mapping: robust estimation, motion models and filters,
-    GNSS and odometer fusion, photogrammetry."""
+    GNSS and odometer fusion, photogrammetry, survey design by simulation."""
 
 
 # click >= 8.2 raises this for a bare group (`tmmkit`, `tmmkit robust`): the help is asked for
