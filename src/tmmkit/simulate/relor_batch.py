@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tmmkit._jit import jit
+
 ITERATIONS = 4
 """Gauss-Helmert iterations from the true orientation (the correction shrinks about five-fold
 per iteration on a near-planar facade; after four it is about 1e-3 of the a priori sigmas)."""
@@ -79,21 +81,55 @@ def _forms(x: np.ndarray, bx: np.ndarray) -> np.ndarray:
     return F @ R2[:, None]
 
 
-def _evaluate(x: np.ndarray, bx: np.ndarray, lh: np.ndarray, c: float):
-    """g (M, n), A (M, n, 5), B (M, n, 4) at x and the observations lh (M, n, 4)."""
-    M, n, _ = lh.shape
-    E = _forms(x, bx)
-    v1 = np.concatenate([lh[..., :2], np.full((M, n, 1), -c)], axis=-1)
-    v2 = np.concatenate([lh[..., 2:], np.full((M, n, 1), -c)], axis=-1)
-    rows = np.empty((M, n, 15))
-    rows[..., :9] = (v1[..., :, None] * v2[..., None, :]).reshape(M, n, 9)
-    rows[..., 9:12], rows[..., 12:] = v1, v2
-    C = np.zeros((M, 15, 10))
-    C[:, :9, :6] = E.reshape(M, 6, 9).transpose(0, 2, 1)
-    C[:, 12:, 6:8] = E[:, 0, :2, :].transpose(0, 2, 1)
-    C[:, 9:12, 8:] = E[:, 0, :, :2]
-    out = rows @ C
-    return out[..., 0], out[..., 1:6], out[..., 6:]
+@jit
+def _linearise(E, l, lh, c, q, A, B, w, m, N, u):  # pragma: no cover - compiled
+    """For every pair p and tie point i at the forms E (P, 6, 3, 3) and the adjusted
+    observations lh: A = dg/dx, B = dg/dl, the misclosure w = g + B (l - lh), m = q |B|^2, and
+    the normal equations N = sum A A' / m, u = sum A w / m (filled in place)."""
+    P, n = l.shape[0], l.shape[1]
+    T = np.empty((6, 3))
+    for p in range(P):
+        for a in range(5):
+            u[p, a] = 0.0
+            for b in range(5):
+                N[p, a, b] = 0.0
+        for i in range(n):
+            x1, y1, x2, y2 = lh[p, i, 0], lh[p, i, 1], lh[p, i, 2], lh[p, i, 3]
+            for k in range(6):
+                for r in range(3):
+                    T[k, r] = E[p, k, r, 0] * x2 + E[p, k, r, 1] * y2 - E[p, k, r, 2] * c
+            g = x1 * T[0, 0] + y1 * T[0, 1] - c * T[0, 2]
+            for k in range(5):
+                A[p, i, k] = x1 * T[k + 1, 0] + y1 * T[k + 1, 1] - c * T[k + 1, 2]
+            B[p, i, 0], B[p, i, 1] = T[0, 0], T[0, 1]
+            B[p, i, 2] = x1 * E[p, 0, 0, 0] + y1 * E[p, 0, 1, 0] - c * E[p, 0, 2, 0]
+            B[p, i, 3] = x1 * E[p, 0, 0, 1] + y1 * E[p, 0, 1, 1] - c * E[p, 0, 2, 1]
+            wi = g
+            mi = 0.0
+            for j in range(4):
+                wi += B[p, i, j] * (l[p, i, j] - lh[p, i, j])
+                mi += B[p, i, j] * B[p, i, j]
+            mi *= q
+            w[p, i], m[p, i] = wi, mi
+            for a in range(5):
+                Aa = A[p, i, a] / mi
+                u[p, a] += Aa * wi
+                for b in range(5):
+                    N[p, a, b] += Aa * A[p, i, b]
+
+
+@jit
+def _update(A, B, w, m, dx, l, q, lh):  # pragma: no cover - compiled
+    """The adjusted observations lh = l + q B k with k = -(A dx + w) / m (in place)."""
+    P, n = l.shape[0], l.shape[1]
+    for p in range(P):
+        for i in range(n):
+            k = w[p, i]
+            for a in range(5):
+                k += A[p, i, a] * dx[p, a]
+            k = -k / m[p, i] * q
+            for j in range(4):
+                lh[p, i, j] = l[p, i, j] + B[p, i, j] * k
 
 
 def adjust_batch(l: np.ndarray, c: float, bx: np.ndarray, x0: np.ndarray, sigma: float, *,
@@ -110,26 +146,26 @@ def adjust_batch(l: np.ndarray, c: float, bx: np.ndarray, x0: np.ndarray, sigma:
     sensitivity : also return dx/dl at the solution (for linear propagation).
     """
     x = np.array(x0, dtype=float)
-    lh = np.array(l, dtype=float)
-    q = sigma * sigma
+    l = np.ascontiguousarray(l, dtype=float)
+    bx = np.asarray(bx, dtype=float)
+    lh = l.copy()
+    q = float(sigma) ** 2
+    M, n, _ = l.shape
+    A, B = np.empty((M, n, 5)), np.empty((M, n, 4))
+    w, m = np.empty((M, n)), np.empty((M, n))
+    N, u = np.empty((M, 5, 5)), np.empty((M, 5))
     dx = np.zeros_like(x)
-    for _ in range(max(1, iterations)):
-        g, A, B = _evaluate(x, bx, lh, c)
-        w = g + np.einsum("mnj,mnj->mn", B, l - lh)
-        m = q * np.einsum("mnj,mnj->mn", B, B)
-        Aw = A / m[..., None]
-        N = np.einsum("mni,mnj->mij", Aw, A)
-        dx = -np.linalg.solve(N, np.einsum("mni,mn->mi", Aw, w)[..., None])[..., 0]
-        k = -(np.einsum("mni,mi->mn", A, dx) + w) / m
-        lh = l + q * B * k[..., None]
+    for it in range(max(1, iterations) + 1):
+        _linearise(_forms(x, bx), l, lh, float(c), q, A, B, w, m, N, u)
+        if it == max(1, iterations):
+            break  # the last linearisation: at the solution, for the cofactor
+        dx = -np.linalg.solve(N, u[..., None])[..., 0]
+        _update(A, B, w, m, dx, l, q, lh)
         x = x + dx
-    g, A, B = _evaluate(x, bx, lh, c)
-    m = q * np.einsum("mnj,mnj->mn", B, B)
-    Aw = A / m[..., None]
-    Ninv = np.linalg.inv(np.einsum("mni,mnj->mij", Aw, A))
+    Ninv = np.linalg.inv(N)
     sd = np.sqrt(np.abs(np.diagonal(Ninv, axis1=1, axis2=2)))
     conv = np.all(np.isfinite(x), axis=1) & (np.max(np.abs(dx) / sd, axis=1) < TOLERANCE)
     S = None
     if sensitivity:  # dx = -N^-1 A' M^-1 B dl
-        S = -np.einsum("mij,mnj,mnk->mink", Ninv, Aw, B)
+        S = -np.einsum("mij,mnj,mnk->mink", Ninv, A / m[..., None], B)
     return BatchResult(x, Ninv, conv, S)
