@@ -21,6 +21,7 @@ FORBIDDEN = {
     "motion": ("filters", "gnss", "fusion", "photo", "imagery", "simulate", "report", "cli"),
     "filters": ("gnss", "fusion", "photo", "imagery", "simulate", "report", "cli"),
     "report": ("fusion", "cli"),
+    "simulate": ("fusion", "report", "cli"),
 }
 
 

@@ -149,11 +149,12 @@ def test_bare_groups_print_their_help(capsys):
 def test_top_level_help_promises_only_what_exists(capsys):
     code, out, _ = run(capsys, "--help")
     assert code == 0
-    assert "simulation" not in out
     assert (
         "Integrated Terrestrial Mobile Mapping: robust estimation, motion models and\n"
-        "  filters, GNSS and odometer fusion, photogrammetry." in out
+        "  filters, GNSS and odometer fusion, photogrammetry, survey design by\n"
+        "  simulation." in out
     )
+    assert "simulate  Survey design by simulation" in out  # the promise is a command
 
 
 def test_table_titles_name_the_file_and_do_not_break(capsys, tmp_path):
