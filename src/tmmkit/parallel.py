@@ -47,10 +47,12 @@ def run_tasks(fn: Callable[[Any], Any], tasks: Sequence[Any], *, scheduler: str 
     results: list[Any] = [None] * len(tasks)
     if not tasks:
         return results
+    # connect before the bar is drawn, so that a bad address is one line and nothing else
+    client = _connect(scheduler) if scheduler else None
     with _progress(len(tasks), description, progress) as bar:
         job = bar.add_task(description, total=len(tasks))
-        if scheduler:
-            _run_dask(fn, tasks, scheduler, results, lambda: bar.advance(job))
+        if client is not None:
+            _run_dask(fn, tasks, client, results, lambda: bar.advance(job))
             return results
         n = min(workers or default_workers(), len(tasks))
         if n <= 1:
@@ -71,14 +73,19 @@ def run_tasks(fn: Callable[[Any], Any], tasks: Sequence[Any], *, scheduler: str 
     return results
 
 
-def _run_dask(fn, tasks, scheduler: str, results: list, advance: Callable[[], None]) -> None:
+def _connect(scheduler: str):
+    """A Dask client of the cluster at ``scheduler``; InputError when it cannot be reached."""
     from distributed import Client
-    from distributed import as_completed as dask_completed
 
     try:
-        client = Client(scheduler, timeout="10s")
-    except (OSError, TimeoutError) as e:
+        return Client(scheduler, timeout="10s")
+    except (OSError, TimeoutError, ValueError) as e:  # ValueError: not an address
         raise InputError(f"--scheduler {scheduler}: cannot reach the Dask scheduler ({e})") from None
+
+
+def _run_dask(fn, tasks, client, results: list, advance: Callable[[], None]) -> None:
+    from distributed import as_completed as dask_completed
+
     try:
         futures = client.map(fn, tasks, pure=False)
         index = {f.key: i for i, f in enumerate(futures)}

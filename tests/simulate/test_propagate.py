@@ -35,3 +35,11 @@ def test_runs_do_not_depend_on_batching(straight, monkeypatch):
     b = monte_carlo(straight, 12, seed=5).sigma
     assert np.array_equal(a, b)
     assert not np.array_equal(a, monte_carlo(straight, 12, seed=6).sigma)
+
+
+def test_wrong_matches_spoil_the_plain_adjustment():
+    base = {"survey": {"overlap_pct": 70, "n_tp": 25}, "trajectory": {"length_m": 15.0}}
+    clean = monte_carlo(build_design(make_scenario(base)), 20, seed=1)
+    base["survey"]["gross_error_rate"] = 0.1
+    dirty = monte_carlo(build_design(make_scenario(base)), 20, seed=1)
+    assert dirty.end["dir_z"] > 5 * clean.end["dir_z"]

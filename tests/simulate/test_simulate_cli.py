@@ -66,6 +66,8 @@ def test_design_writes_the_outputs(tmp_path, capsys):
     ({"w.toml": "[sweep]\nruns = 1\n"}, ["design", "w.toml", "--out", "o"], "runs"),
     ({"w.toml": "[sweeps]\n"}, ["design", "w.toml", "--out", "o"], "unknown table"),
     ({}, ["thesis", "--simulations", "5", "--out", "o"], "--simulations"),
+    ({"w.toml": "[sweep]\nn_tp = [25]\noverlap_pct = [60]\nruns = 2\n"},
+     ["design", "w.toml", "--out", "o", "--scheduler", "not-an-address"], "--scheduler"),
 ])
 def test_bad_input_exit_2_naming_the_parameter(tmp_path, monkeypatch, capsys, files, args, named):
     for name, text in files.items():
