@@ -36,6 +36,7 @@ def test_user_calibration_and_preset_override():
     ({"survey": {"overlap_pct": 120}}, "survey.overlap_pct"),
     ({"survey": {"n_tp": 3}}, "survey.n_tp"),
     ({"trajectory": {"kind": "curved", "radius_m": 4.0}}, "trajectory.radius_m"),
+    ({"trajectory": {"divergence_deg": 10.0}}, "trajectory.divergence_deg"),
     ({"camera": {"preset": "hasselblad"}}, "camera"),
     ({"facade": {"colour": "red"}}, "facade.colour"),
     ({"distribution": {"bands": {"mean_height_m": 20.0}}}, "distribution.bands"),

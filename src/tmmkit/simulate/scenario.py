@@ -65,6 +65,8 @@ RELIEF_M = 0.2
 GRID_STEP_M = 0.25
 HALTON_DENSITY = 40.0
 """[points/m^2] Halton object points on the facade (the tie points are chosen among them)."""
+MIN_FACADE_DISTANCE_M = 1.0
+"""[m] Nearest the facade's mean plane may come to the trajectory (divergence included)."""
 MIN_TIE_POINTS = 5
 """Tie points a pair needs at the least (the 5 unknowns of the relative orientation)."""
 
@@ -205,6 +207,11 @@ class Scenario(_Section):
         if t.kind == "curved" and abs(t.radius_m) <= f.distance_m + f.relief_m + 1.0:
             raise ValueError(f"trajectory.radius_m: |{t.radius_m:g}| m must exceed the facade "
                              f"distance + relief + 1 m ({f.distance_m + f.relief_m + 1:g} m)")
+        nearest = f.distance_m - t.length_m / 2 * abs(math.tan(math.radians(t.divergence_deg)))
+        if nearest < MIN_FACADE_DISTANCE_M:
+            raise ValueError(f"trajectory.divergence_deg: {t.divergence_deg:g} deg over "
+                             f"{t.length_m:g} m brings the facade to {nearest:.2f} m of the "
+                             f"trajectory at one end (at least {MIN_FACADE_DISTANCE_M:g} m)")
         if t.kind == "curved" and t.length_m / abs(t.radius_m) > math.pi:
             raise ValueError("trajectory.length_m: a bend of more than 180 degrees "
                              f"({t.length_m:g} m on a radius of {abs(t.radius_m):g} m)")

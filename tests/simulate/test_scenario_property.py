@@ -1,0 +1,58 @@
+"""Generated scenarios (valid and not): a scenario is refused with an InputError naming the
+parameter, or simulated; never another exception (the command line's promise of exit 2/3, no
+traceback)."""
+
+from __future__ import annotations
+
+import math
+
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from tmmkit.errors import InputError, NumericalError
+from tmmkit.simulate.design import build_design
+from tmmkit.simulate.propagate import monte_carlo
+from tmmkit.simulate.scenario import make_scenario
+
+NUM = st.one_of(st.floats(-50, 200), st.sampled_from([0.0, -1.0, 1e9, math.nan, math.inf]))
+
+SCENARIOS = st.fixed_dictionaries({}, optional={
+    "camera": st.fixed_dictionaries({}, optional={
+        "preset": st.sampled_from(["lowcost", "action", "fullframe", "nope"]),
+        "focal_mm": NUM, "pixel_um": NUM,
+        "width_px": st.integers(-10, 3000), "height_px": st.integers(-10, 3000),
+        "cx_px": NUM}),
+    "survey": st.fixed_dictionaries({}, optional={
+        "overlap_pct": NUM, "n_tp": st.integers(-5, 300), "tp_sigma_px": NUM,
+        "gross_error_rate": st.floats(-0.5, 0.8),
+        "shared_observations": st.booleans()}),
+    "trajectory": st.fixed_dictionaries({"length_m": st.floats(-5, 25)}, optional={
+        "kind": st.sampled_from(["straight", "curved", "zigzag"]), "radius_m": NUM,
+        "slope_deg": NUM, "camera_height_m": NUM, "look": st.sampled_from(["left", "right"]),
+        "divergence_deg": NUM}),
+    "facade": st.fixed_dictionaries({}, optional={
+        "distance_m": NUM, "height_m": NUM, "relief_m": NUM}),
+    "distribution": st.fixed_dictionaries({}, optional={
+        "kind": st.sampled_from(["grid", "halton", "bands", "poisson"]),
+        "grid_step_m": st.floats(-1, 5), "density_per_m2": st.floats(-1, 60)}),
+})
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(SCENARIOS)
+def test_a_scenario_is_refused_by_name_or_simulated(data):
+    try:
+        sc = make_scenario(data)
+    except InputError as e:
+        assert ": " in str(e)
+        return
+    try:
+        design = build_design(sc)
+    except InputError as e:
+        assert any(k in str(e) for k in ("survey.", "facade.", "trajectory.")), str(e)
+        return
+    try:
+        mc = monte_carlo(design, 2, seed=0)
+    except NumericalError:
+        return
+    assert mc.sigma.shape == (design.n_pairs + 1, 6)
