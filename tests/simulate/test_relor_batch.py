@@ -7,7 +7,7 @@ import numpy as np
 from tmmkit.photo.coplanarity import Parametrisation
 from tmmkit.photo.relor import adjust
 from tmmkit.simulate.design import build_design
-from tmmkit.simulate.propagate import _noisy_pairs, run_seeds
+from tmmkit.simulate.propagate import noisy_pairs, run_seeds
 from tmmkit.simulate.relor_batch import adjust_batch
 from tmmkit.simulate.scenario import make_scenario
 
@@ -17,7 +17,7 @@ def test_batch_equals_photo_relor():
                         "trajectory": {"kind": "curved", "radius_m": 60.0, "length_m": 20.0,
                                        "slope_deg": 3.0}})
     d = build_design(sc)
-    l = _noisy_pairs(d, run_seeds(7, 1))[0]
+    l = noisy_pairs(d, run_seeds(7, 1))[0][0]
     x0 = d.x_true()
     res = adjust_batch(l, d.c, d.b_rel[:, 0], x0, 0.15, iterations=12)
     assert res.converged.all()

@@ -57,6 +57,48 @@ def run(scenario: str, runs: int, seed: int | None, json_out: str | None) -> Non
                                          for i, c in enumerate(COMPONENTS)}})
 
 
+@simulate.command(epilog="Example: tmmkit simulate clean examples/simulate/scenario.toml --rate 0.2 "
+                  "--runs 2 --pairs 4")
+@click.argument("scenario", type=click.Path(exists=True, dir_okay=False))
+@click.option("--rate", type=click.FloatRange(0, 0.5, min_open=True, max_open=True),
+              default=None, help="Fraction of wrong matches (overrides survey.gross_error_rate).")
+@click.option("--methods", default="lms+ransac,lms+fs", show_default=True,
+              help="Cleaning methods to compare, comma-separated (as photo relor --clean).")
+@click.option("--runs", type=click.IntRange(min=1), default=5, show_default=True,
+              help="Noise and wrong-match draws.")
+@click.option("--pairs", type=click.IntRange(min=1), default=10, show_default=True,
+              help="Pairs benched per run, spread along the trajectory.")
+@_SEED
+@click.option("--json", "json_out", type=click.Path(dir_okay=False), default=None,
+              help="Also write the scores to this JSON file.")
+def clean(scenario: str, rate: float | None, methods: str, runs: int, pairs: int,
+          seed: int | None, json_out: str | None) -> None:
+    """Bench the tie point cleaning on a scenario with planted wrong matches: precision and
+    recall of each method against the truth."""
+    from tmmkit.errors import InputError
+    from tmmkit.simulate.cleaning_bench import cleaning_bench
+    from tmmkit.simulate.design import build_design
+    from tmmkit.simulate.scenario import load_scenario
+
+    sc = load_scenario(scenario)
+    if rate is not None:
+        sc = sc.with_(**{"survey.gross_error_rate": rate})
+    if sc.survey.gross_error_rate == 0:
+        raise InputError(f"{scenario}: survey.gross_error_rate is 0, nothing to clean: set it "
+                         "or give --rate")
+    scores = cleaning_bench(build_design(sc), tuple(m.strip() for m in methods.split(",")),
+                            runs, seed or 0, pairs)
+    click.echo(f"{sc.survey.n_tp} tie points per pair, {100 * sc.survey.gross_error_rate:g} % "
+               f"wrong matches, {scores[0].pairs} pairs")
+    click.echo(f"{'method':<12} {'precision':>9} {'recall':>7} {'RMS in [px]':>11} "
+               f"{'clean':>5} {'failed':>6} {'s/pair':>7}")
+    for b in scores:
+        click.echo(f"{b.method:<12} {b.precision:9.3f} {b.recall:7.3f} {b.rms_inliers_px:11.3f} "
+                   f"{b.clean:5d} {b.failed:6d} {b.seconds_per_pair:7.3f}")
+    if json_out:
+        write_json(json_out, [b.to_dict() for b in scores])
+
+
 @simulate.command(epilog="Example: tmmkit simulate design examples/simulate/sweep.toml --out design")
 @click.argument("sweep", type=click.Path(exists=True, dir_okay=False))
 @click.option("--out", required=True, type=click.Path(file_okay=False),

@@ -100,22 +100,25 @@ def run_seeds(seed: int, runs: int, first: int = 0) -> list[np.random.Generator]
             for r in range(first, first + runs)]
 
 
-def _noisy_pairs(design: Design, rngs: list[np.random.Generator]) -> np.ndarray:
-    """(runs, P, n, 4) noisy pair observations: noise per image observation (shared by the two
-    pairs of a frame), then the wrong matches of the scenario's gross error rate."""
+def noisy_pairs(design: Design, rngs: list[np.random.Generator]) -> tuple[np.ndarray,
+                                                                           np.ndarray]:
+    """(runs, P, n, 4) noisy pair observations and (runs, P, n) the wrong matches: noise per
+    image observation (shared by the two pairs of a frame), then the scenario's gross error
+    rate of the tie points get frame-2 coordinates off by WRONG_MATCH_PX in a random direction."""
     sv = design.scenario.survey
     obs = np.stack([design.obs_true + rng.normal(0.0, sv.tp_sigma_px, design.obs_true.shape)
                     for rng in rngs])
     l = design.pair_observations(obs)
+    wrong = np.zeros(l.shape[:3], dtype=bool)
     if sv.gross_error_rate > 0:
         for r, rng in enumerate(rngs):
-            bad = rng.random(l.shape[1:3]) < sv.gross_error_rate
+            bad = wrong[r] = rng.random(l.shape[1:3]) < sv.gross_error_rate
             k = int(bad.sum())
             ang = rng.uniform(0, 2 * np.pi, k)
             rad = rng.uniform(*WRONG_MATCH_PX, k)
             l[r, bad, 2] += rad * np.cos(ang)
             l[r, bad, 3] += rad * np.sin(ang)
-    return l
+    return l, wrong
 
 
 def estimate_runs(design: Design, seed: int, runs: int, first: int = 0) -> tuple[np.ndarray,
@@ -128,7 +131,7 @@ def estimate_runs(design: Design, seed: int, runs: int, first: int = 0) -> tuple
     sigma = design.scenario.survey.tp_sigma_px
     for a in range(0, runs, per):
         m = min(per, runs - a)
-        l = _noisy_pairs(design, run_seeds(seed, m, first + a)).reshape(m * P, n, 4)
+        l = noisy_pairs(design, run_seeds(seed, m, first + a))[0].reshape(m * P, n, 4)
         res = adjust_batch(l, design.c, np.tile(design.b_rel[:, 0], m), np.tile(x0, (m, 1)),
                            sigma)
         xs.append(res.x.reshape(m, P, 5))
