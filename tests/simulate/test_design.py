@@ -8,7 +8,7 @@ import pytest
 
 from tmmkit.errors import InputError
 from tmmkit.photo.collinearity import project
-from tmmkit.simulate.design import TooFewTiePoints, build_design
+from tmmkit.simulate.design import TooFewTiePoints, build_design, search_margin
 from tmmkit.simulate.relor_batch import opk_matrices
 from tmmkit.simulate.scenario import make_scenario
 
@@ -37,7 +37,7 @@ def test_tie_points_reproject_and_satisfy_coplanarity():
     # the images of pair 3 are the collinearity projections of its object points
     from tmmkit.simulate.objects import object_points
 
-    pts = object_points(sc, 1.5 * d.poses.footprint + 2.0)
+    pts = object_points(sc, search_margin(sc, d.poses.footprint))
     k = 3
     X = pts.X[d.pair_points[k]]
     l = d.pair_observations(d.obs_true)[k]
@@ -77,3 +77,16 @@ def test_camera_that_sees_no_facade():
     with pytest.raises(InputError, match=r"sees no facade point.*facade\.height_m"):
         build_design(make_scenario({"facade": {"height_m": 1.0, "distance_m": 2.0},
                                     "trajectory": {"camera_height_m": 20.0, "length_m": 10.0}}))
+
+
+def test_looking_right_mirrors_looking_left():
+    from tmmkit.simulate.propagate import linear
+
+    base = {"survey": {"overlap_pct": 70, "n_tp": 25}, "trajectory": {"length_m": 20.0}}
+    dl = build_design(make_scenario(base))
+    base["trajectory"]["look"] = "right"
+    dr = build_design(make_scenario(base))
+    assert dr.n_pairs == dl.n_pairs
+    left = linear(dl, [dl.n_pairs]).sigma[-1]
+    right = linear(dr, [dr.n_pairs]).sigma[-1]
+    assert np.allclose(left, right, rtol=0.02)

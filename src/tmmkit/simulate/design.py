@@ -15,6 +15,7 @@ R = R_k' R_{k+1}, b = R_k' (O_{k+1} - O_k) (camera-k frame, metres: bx is the kn
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -88,6 +89,14 @@ def visible(points: ObjectPoints, R: np.ndarray, O: np.ndarray, c: float, sc: Sc
     return idx[inside], xe[inside]
 
 
+def search_margin(sc: Scenario, footprint: float) -> float:
+    """[m] How far along the trajectory a frame's points are searched (and the facade extends
+    beyond its ends): 1.5 footprints at the farthest facade distance, plus 2 m."""
+    t, f = sc.trajectory, sc.facade
+    far = f.distance_m + t.length_m / 2 * abs(math.tan(math.radians(t.divergence_deg)))
+    return 1.5 * footprint * (far + f.relief_m) / f.distance_m + 2.0
+
+
 def build_design(sc: Scenario) -> Design:
     """The design of a scenario (module docstring).
 
@@ -96,7 +105,7 @@ def build_design(sc: Scenario) -> Design:
     """
     poses = camera_poses(sc)
     c = sc.camera.c_px
-    margin = 1.5 * poses.footprint + 2.0
+    margin = search_margin(sc, poses.footprint)
     pts = object_points(sc, margin)
     seen: list[tuple[np.ndarray, np.ndarray]] = []
     for k in range(len(poses.s)):
