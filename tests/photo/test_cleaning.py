@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from tmmkit.frames.rotations import rotation_angle
+from tmmkit.frames.rotations import opk_from_matrix, rotation_angle
 from tmmkit.photo.cleaning import (
     clean_tiepoints,
     fs_envelope,
@@ -70,3 +70,49 @@ def test_cluster_of_outliers_is_found():
     biggest = set(r.clusters[0]["indices"])
     assert len(biggest & set(corner.tolist())) >= 0.7 * len(corner)
     assert 0.5 < r.clusters[0]["rms_px"] < 3.5
+
+
+CLEANING_ROUTES = ["lms", "lts", "lms+ransac", "lms+fs", "lts+ransac", "lts+fs"]
+
+
+@pytest.mark.parametrize("method", CLEANING_ROUTES)
+def test_wrong_match_behind_the_cameras_is_an_outlier(method):
+    # Issue 11's pair (150 points, 45 wrong matches; as the photo tests' contaminated_pair):
+    # wrong match #83 (x parallax +1041 px) is nearly coplanar but its rays meet behind the
+    # cameras. Before cheirality was part of the cleaning, lms+fs kept it (106 inliers, 105 in
+    # front) and gave omega = 2.4013 +- 0.0012 deg against the truth 2.4190 (15 sigma); the true
+    # inliers alone give 2.4055 +- 0.0092.
+    pair = synthetic_pair(150, scene="relief", base="sideways", noise_px=0.15, seed=31)
+    x1, x2, out = add_wrong_matches(pair, 0.3, seed=32)
+    r = clean_tiepoints(x1, x2, pair.c, sigmas=0.15, method=method)
+    d = r.to_dict()
+    assert d["n_inliers"] <= d["n_in_front"]
+    assert 83 in d["outliers"] and np.array_equal(r.inliers, ~out)
+    truth = np.degrees(opk_from_matrix(pair.R))[0]
+    assert d["omega"] == pytest.approx(2.4055, abs=5e-4)
+    assert d["sigma"]["omega"] == pytest.approx(0.0092, abs=3e-4)
+    assert abs(d["omega"] - truth) < 3.0 * d["sigma"]["omega"]
+
+
+@pytest.mark.parametrize("method", CLEANING_ROUTES)
+def test_exactly_coplanar_points_behind_a_camera_are_outliers(method):
+    # 12 tie points of frame 2 replaced by the projection of a point on the ray of frame 1 but
+    # behind camera 1 (X' = -X projects to the same point of frame 1): their coplanarity
+    # residual is 0, their rays meet behind the cameras. Every cleaning route flags them.
+    pair = synthetic_pair(150, scene="relief", base="sideways", noise_px=0.15, seed=41)
+    x1, x2, out = add_wrong_matches(pair, 0.2, seed=42)
+    behind = []
+    for j in np.flatnonzero(~out):
+        v2 = (-pair.X[j] - pair.b) @ pair.R
+        xe = -pair.c * v2[:2] / v2[2]
+        if abs(xe[0]) < 0.45 * pair.width and abs(xe[1]) < 0.45 * pair.height:
+            x2[j] = xe
+            behind.append(j)
+        if len(behind) == 12:
+            break
+    assert len(behind) == 12
+    r = clean_tiepoints(x1, x2, pair.c, sigmas=0.15, method=method)
+    d = r.to_dict()
+    assert d["n_inliers"] == d["n_in_front"]
+    assert not r.inliers[behind].any()
+    assert np.degrees(rotation_angle(r.orientation.R.T @ pair.R)) < 0.05

@@ -24,6 +24,8 @@ def test_relor_clean_json_plot(contaminated_pair, camera_file, tmp_path, capsys)
     flagged = np.zeros(len(out), dtype=bool)
     flagged[d["outliers"]] = True
     assert np.sum(flagged & out) / flagged.sum() > 0.95 and np.sum(flagged & out) / out.sum() > 0.9
+    # cheirality is part of the cleaning: wrong match #83, behind the cameras, is an outlier
+    assert d["n_inliers"] <= d["n_in_front"] and 83 in d["outliers"]
     assert png.stat().st_size > 10_000
     assert "relative orientation" in capsys.readouterr().out
 

@@ -39,6 +39,7 @@ from tmmkit.photo.relor import (
     adjust,
     best_in_front,
     check_tiepoints,
+    in_front,
     parametrisation_for,
     params_from_relative,
     relative_orientation,
@@ -305,8 +306,13 @@ def clean_tiepoints(
     s0 = lms_scale(res_ref, P)
     if not s0 > 0:
         s0 = float(np.median(res_ref)) or 1e-6
-    lms_in = res_ref <= cutoff * s0
     R_ref, b_ref = param.relative(x_ref)
+    front = in_front(R_ref, b_ref, v1, v2)
+    if np.mean(front) < 0.5:  # the reference's base points the wrong way: its twin
+        b_ref = -b_ref
+        front = in_front(R_ref, b_ref, v1, v2)
+    # cheirality: a tie point behind either camera is an outlier whatever its residual
+    lms_in = (res_ref <= cutoff * s0) & front
     stage = method.split("+")[1] if "+" in method else None
     monitor = None
     if stage is None:
@@ -315,16 +321,40 @@ def clean_tiepoints(
         thr = ransac_threshold_px if ransac_threshold_px is not None else cutoff * s0
         inl = _ransac(l, c, sig, lms_in, (R_ref, b_ref), thr, model)
     else:
-        inl, monitor = _forward_search(l, c, sig, res_ref, (R_ref, b_ref), fs_level,
-                                       m0=int(0.8 * lms_in.sum()))
-    if inl.sum() < P + 1:
-        raise NumericalError("the cleaning kept fewer than 6 tie points: the pair is unusable")
-    # Final adjustment on the inliers; the robust stage's solution competes with the usual starts
-    # (on a planar facade it may be the twin of the true solution).
-    ro = relative_orientation(xe1[inl], xe2[inl], c, sigmas=sig[inl], model=model,
-                              extra_starts=[(R_ref, b_ref)])
+        # the search runs over the tie points in front of both cameras only
+        keep = np.flatnonzero(front)
+        inl_f, monitor = _forward_search(l[keep], c, sig[keep], res_ref[keep], (R_ref, b_ref),
+                                         fs_level, m0=int(0.8 * lms_in.sum()))
+        inl = np.zeros(n, dtype=bool)
+        inl[keep[inl_f]] = True
+    ro, inl = _final_adjustment(xe1, xe2, c, sig, inl, model, (R_ref, b_ref))
     return _finish(method, inl, ~lms_in, ro, s0, sel[best], zp, len(combos), n_solved,
                    monitor, xe1, l, c)
+
+
+FINAL_ROUNDS = 5
+"""Rounds of the final adjustment that drop the inliers behind a camera and re-adjust."""
+
+
+def _final_adjustment(xe1, xe2, c, sig, inl, model, ref):
+    """The adjustment on the inliers; the robust stage's solution ``ref`` competes with the usual
+    starts (on a planar facade it may be the twin of the true solution). Inliers whose rays meet
+    behind either camera under the adjusted orientation become outliers and the adjustment is
+    repeated (at most :data:`FINAL_ROUNDS` times), so that every inlier is in front of both
+    cameras. Returns (orientation, inliers)."""
+    inl = inl.copy()
+    for _ in range(FINAL_ROUNDS):
+        if inl.sum() < P + 1:
+            break
+        ro = relative_orientation(xe1[inl], xe2[inl], c, sigmas=sig[inl], model=model,
+                                  extra_starts=[ref])
+        if ro.in_front.all():
+            return ro, inl
+        inl[np.flatnonzero(inl)[~ro.in_front]] = False
+    if inl.sum() < P + 1:
+        raise NumericalError("the cleaning kept fewer than 6 tie points: the pair is unusable")
+    raise NumericalError("the cleaning could not find an orientation with its inliers in front "
+                         "of both cameras")
 
 
 def _all_residuals(ro: RelativeOrientation, l: np.ndarray, c: float) -> np.ndarray:
@@ -335,10 +365,11 @@ def _ransac(l, c, sig, start_mask, start, thr, model, max_rounds: int = 20) -> n
     """Thesis RANSAC from the LMS reference subset: fit, classify by |r| <= thr, refit until stable."""
     inl = start_mask.copy()
     R, b = start
+    v1, v2 = image_vectors(l[:, :2], c), image_vectors(l[:, 2:], c)
     for _ in range(max_rounds):
         ro = relative_orientation(l[inl, :2], l[inl, 2:], c, sigmas=sig[inl], model=model,
                                   start=(R, b))
-        new = _all_residuals(ro, l, c) <= thr
+        new = (_all_residuals(ro, l, c) <= thr) & in_front(ro.R, ro.b, v1, v2)
         R, b = ro.R, ro.b
         if np.array_equal(new, inl) or new.sum() < P + 1:
             break

@@ -353,6 +353,17 @@ def zero_rotation_starts() -> list[tuple[np.ndarray, np.ndarray]]:
     return [(np.eye(3), e) for e in np.eye(3)]
 
 
+def in_front(R: np.ndarray, b: np.ndarray, v1: np.ndarray, v2: np.ndarray) -> np.ndarray:
+    """Cheirality: the tie points whose rays meet in front of both cameras.
+
+    v1, v2 : image vectors (n, 3) (xi, eta, -c) of frames 1 and 2; (R, b) the relative
+    orientation in the common convention (module docstring). True where the closest points of
+    the rays X = lambda1 v1 and X = b + lambda2 R v2 have lambda1 > 0 and lambda2 > 0.
+    """
+    l1, l2 = ray_parameters(b, v1, v2 @ R.T)
+    return (l1 > 0) & (l2 > 0)
+
+
 def best_in_front(cands, v1: np.ndarray, v2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The (R, +-b) of the candidates with most tie points in front of both cameras."""
     m = len(cands)
