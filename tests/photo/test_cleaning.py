@@ -6,12 +6,12 @@ import pytest
 from tmmkit.frames.rotations import opk_from_matrix, rotation_angle
 from tmmkit.photo.cleaning import (
     clean_tiepoints,
-    fs_envelope,
     overlap_zones,
     pick_zone_points,
     spread_combinations,
 )
 from tmmkit.photo.synthetic import add_wrong_matches, synthetic_pair
+from tmmkit.robust.fs_envelopes import mdr_envelopes
 
 
 def test_zones_and_combinations():
@@ -28,17 +28,22 @@ def test_zones_and_combinations():
     assert np.all(np.array([len(set(z[zp][c])) for c in combos[:200]]) == 5)
 
 
-def test_envelope_matches_order_statistics_by_simulation():
-    # Without outliers the minimum deletion residual exceeds the 99 % envelope in about 1 % of
-    # samples at a given m. Simulation of the order statistic and the truncated scale: the
-    # asymptotic envelope is slightly conservative (0.4 % measured at nominal 1 %).
-    rng = np.random.default_rng(1)
-    n, m = 100, 90
-    z = np.sort(np.abs(rng.normal(size=(20000, n))), axis=1)
-    s = np.sqrt(np.mean(z[:, :m] ** 2, axis=1))  # scale from the m smallest
-    r = z[:, m] / s
-    frac = np.mean(r > fs_envelope(np.array([m]), n, 0.99)[0])
-    assert 0.002 < frac < 0.015
+def test_forward_search_is_the_robust_one_with_fsda_envelopes():
+    # One Forward Search: the cleaning's monitor is that of tmmkit.robust.forward_search, whose
+    # envelopes are FSDA's FSRenvmdr (order statistic through the F / incomplete beta
+    # distribution, Student t with m - p d.o.f., truncation correction). The cleaning's own copy
+    # used the normal quantile: 3.27 instead of 3.46 for the 99 % band at N = 60, p = 5, m = 10.
+    assert mdr_envelopes(60, 5, 10, [0.99])[0, 0] == pytest.approx(3.4641, abs=1e-4)
+    pair = synthetic_pair(150, scene="relief", base="sideways", noise_px=0.15, seed=31)
+    x1, x2, _ = add_wrong_matches(pair, 0.3, seed=32)
+    mon = clean_tiepoints(x1, x2, pair.c, sigmas=0.15, method="lms+fs").fs_monitor
+    n_front = 140  # 10 wrong matches lie behind the cameras: the search runs over the others
+    m = np.array(mon["m"])
+    # monitored from the start subset: 80 % of the 105 LMS inliers (FS_START_FRACTION)
+    assert m[0] == 84 and m[-1] == n_front - 1
+    env = mdr_envelopes(n_front, 5, 84, [0.99, 0.999])
+    assert np.allclose(mon["envelope_99"], env[:, 0]) and np.allclose(mon["envelope_99.9"], env[:, 1])
+    assert mon["signal_m"] == 105 and mon["n_clean"] == 106
 
 
 @pytest.mark.parametrize("method", ["lms", "lms+ransac", "lms+fs", "lts+fs"])
@@ -75,6 +80,15 @@ def test_cluster_of_outliers_is_found():
 CLEANING_ROUTES = ["lms", "lts", "lms+ransac", "lms+fs", "lts+ransac", "lts+fs"]
 
 
+# route: (omega [deg], its sigma, wrong matches kept). The Forward Search (FSDA's FSR rules)
+# keeps wrong match #41, a near miss 0.63 px (4.2 sigma) off its epipolar line, as the 106th
+# unit: FSR's resuperimposition finds the envelope of n* = 107 exceeded at m = 105, so
+# 106 units are homogeneous.
+ISSUE_PAIR = {"lms": (2.4055, 0.0092, []), "lts": (2.4055, 0.0092, []),
+              "lms+ransac": (2.4055, 0.0092, []), "lts+ransac": (2.4055, 0.0092, []),
+              "lms+fs": (2.4134, 0.0097, [41]), "lts+fs": (2.4134, 0.0097, [41])}
+
+
 @pytest.mark.parametrize("method", CLEANING_ROUTES)
 def test_wrong_match_behind_the_cameras_is_an_outlier(method):
     # Issue 11's pair (150 points, 45 wrong matches; as the photo tests' contaminated_pair):
@@ -86,11 +100,13 @@ def test_wrong_match_behind_the_cameras_is_an_outlier(method):
     x1, x2, out = add_wrong_matches(pair, 0.3, seed=32)
     r = clean_tiepoints(x1, x2, pair.c, sigmas=0.15, method=method)
     d = r.to_dict()
+    omega, sigma, kept = ISSUE_PAIR[method]
     assert d["n_inliers"] <= d["n_in_front"]
-    assert 83 in d["outliers"] and np.array_equal(r.inliers, ~out)
+    assert 83 in d["outliers"]
+    assert np.flatnonzero(r.inliers & out).tolist() == kept and not np.any(~r.inliers & ~out)
     truth = np.degrees(opk_from_matrix(pair.R))[0]
-    assert d["omega"] == pytest.approx(2.4055, abs=5e-4)
-    assert d["sigma"]["omega"] == pytest.approx(0.0092, abs=3e-4)
+    assert d["omega"] == pytest.approx(omega, abs=5e-4)
+    assert d["sigma"]["omega"] == pytest.approx(sigma, abs=3e-4)
     assert abs(d["omega"] - truth) < 3.0 * d["sigma"]["omega"]
 
 

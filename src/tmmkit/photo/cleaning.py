@@ -10,11 +10,14 @@
    step from a robust start and are ranked on the zone points; the 50 best are solved to convergence and ranked on
    all tie points (so that the choice reflects the whole pair). The first scale is the
    Rousseeuw-Leroy S0 = 1.4826 (1 + 5/(n - p)) sqrt(med r^2) (eq 12 with its errata).
-3. From that clean start, RANSAC (the thesis's variant: the LMS reference subset, a residual
-   threshold, refit on the inliers until the set is stable) or the Forward Search (Atkinson &
-   Riani 2000; the subset grows by the smallest residuals, the minimum deletion residual of the
-   units outside (eq 15) is monitored against its envelope; the model is re-linearised every
-   ``RELINEARISE`` steps) runs over all tie points.
+3. From that clean start, RANSAC (the thesis's variant: the LMS inliers as reference set, a
+   residual threshold, refit on the inliers until the set is stable) or the Forward Search
+   (Atkinson & Riani 2000; from 80 % of the LMS inliers, FSDA's FSR envelopes and signal rules)
+   runs over all tie points: the engines of :mod:`tmmkit.robust.ransac` and
+   :mod:`tmmkit.robust.forward_search` with the coplanarity model's hooks
+   (:func:`coplanarity_hooks`; the model is re-linearised every 10 steps of the search).
+   Cheirality is part of every route: a tie point whose rays meet behind either camera is an
+   outlier whatever its coplanarity residual.
 4. The final Gauss-Helmert adjustment uses the inliers; reported per pair: outliers, RMS of the
    inliers and of the outliers [px] (Tab 8-10), and clusters of outliers in the image (a tree in
    the wind, a car: Fig 29) with their own RMS: single linkage on position and residual level.
@@ -33,7 +36,7 @@ import numpy as np
 from tmmkit.errors import InputError, NumericalError
 from tmmkit.photo.approx import eight_point, essential_candidates
 from tmmkit.photo.batch import newton_step_common, solve_subsets, subset_residuals
-from tmmkit.photo.coplanarity import CoplanarityModel, image_vectors
+from tmmkit.photo.coplanarity import CoplanarityModel, Parametrisation, image_vectors
 from tmmkit.photo.relor import (
     RelativeOrientation,
     adjust,
@@ -44,11 +47,15 @@ from tmmkit.photo.relor import (
     params_from_relative,
     relative_orientation,
 )
-from tmmkit.robust.scale import lms_scale
+from tmmkit.robust.forward_search import forward_search
+from tmmkit.robust.hooks import ModelHooks
+from tmmkit.robust.lxs import trimmed_criterion
+from tmmkit.robust.ransac import ransac
+from tmmkit.robust.s_mm import C_MM, weight_bisquare
+from tmmkit.robust.scale import lms_scale, mad0
 
 METHODS = ("none", "lms", "lts", "lms+ransac", "lms+fs", "lts+ransac", "lts+fs")
 P = 5
-RELINEARISE = 10
 TOP_K = 50
 _FLOAT_MAX = np.finfo(float).max
 
@@ -77,7 +84,8 @@ class Cleaning:
     n_subsets_solved: int
     clusters: list[dict] = field(default_factory=list)
     fs_monitor: dict | None = None
-    """Forward Search: subset sizes m, minimum deletion residual, 99 % and 99.9 % envelopes."""
+    """Forward Search: subset sizes m, minimum deletion residual, 99 % and 99.9 % envelopes
+    (FSDA's), the signal m, the number of clean units and the signal's reason."""
 
     @property
     def outliers(self) -> np.ndarray:
@@ -151,20 +159,14 @@ def _spread_combinations(zone_of: tuple[int, ...], n_cols: int) -> np.ndarray:
     return out
 
 
-def _criterion(r2: np.ndarray, h: int, kind: str) -> np.ndarray:
-    part = np.partition(r2, h - 1, axis=-1)
-    if kind == "lms":
-        return part[..., h - 1]
-    return np.sum(part[..., :h], axis=-1)
-
-
 def _robust_start(l: np.ndarray, c: float, sig: np.ndarray, seed: int):
     """(R, b) approximate values robust to wrong matches.
 
     Candidates: the best of OpenCV's 5-point RANSAC decompositions (or the 8-point solution)
     and, when the RANSAC inliers are (near) planar, the classical zero-rotation starts with the
     base along x and along z. Each is refined by
-    a few iteratively reweighted Gauss-Helmert steps (Tukey's biweight, c = 4.685 MAD) and scored
+    a few iteratively reweighted Gauss-Helmert steps (Tukey's biweight, c = 4.685 MAD:
+    :func:`tmmkit.robust.s_mm.weight_bisquare`, :func:`tmmkit.robust.scale.mad0`) and scored
     by the median residual of the points in front of both cameras; a candidate with markedly
     fewer points in front loses (on a planar facade the twin solution puts about half of the
     points behind a camera).
@@ -219,9 +221,7 @@ def _irls(l, c, sig, R0, b0, rounds: int = 3):
         param = parametrisation_for("asymmetric", "auto", b, 1.0)
         x = params_from_relative(param, R, b)
         r = CoplanarityModel(param, c).point_residuals(x, l)
-        s = 1.4826 * float(np.median(r)) + 1e-12
-        u = r / (4.685 * s)
-        w = np.where(u < 1.0, (1.0 - u * u) ** 2, 0.0)
+        w = weight_bisquare(r / (mad0(r) + 1e-12), C_MM)
         w_sig = sig / np.sqrt(np.maximum(w, 1e-8))[:, None]
         ro = adjust(l, c, param, x, w_sig, max_iter=3)
         R, b = ro.R, ro.b if np.mean(ro.in_front) >= 0.5 else -ro.b
@@ -238,7 +238,6 @@ def clean_tiepoints(
     per_zone: int = 2,
     cutoff: float = 2.5,
     ransac_threshold_px: float | None = None,
-    fs_level: float = 0.999,
     h_fraction: float = 0.4,
     model: str = "asymmetric",
     seed: int = 0,
@@ -247,8 +246,7 @@ def clean_tiepoints(
 
     xe1, xe2: image coordinates (xi, eta) [px, y up, from the principal point]; c [px].
     ``cutoff``: multiple of S0 beyond which LMS flags a point; ``ransac_threshold_px``: RANSAC
-    residual threshold (default ``cutoff`` x S0); ``fs_level``: envelope of the Forward Search
-    signal; ``h_fraction``: the LMS/LTS coverage h = floor(h_fraction n). The thesis's (and
+    residual threshold (default ``cutoff`` x S0); ``h_fraction``: the LMS/LTS coverage h = floor(h_fraction n). The thesis's (and
     Rousseeuw's) default h = floor((n + p + 1)/2) breaks down at 50 % wrong matches; tmmkit's
     default 0.4 tolerates up to 60 % of wrong matches that do not agree with each other (they
     are random, as wrong matches are), at no cost in the final estimate, which is refitted.
@@ -290,7 +288,7 @@ def clean_tiepoints(
     hz = max(P + 1, int(np.floor(h_fraction * len(zp))))
     # as np.nan_to_num(r_zone, nan=np.inf): undefined residuals rank last, infinite ones before
     r_zone = np.where(np.isnan(r_zone), np.inf, np.minimum(r_zone, _FLOAT_MAX))
-    crit = _criterion(r_zone, hz, kind)
+    crit = trimmed_criterion(r_zone, hz, kind)
     top = np.flatnonzero(finite)[np.argsort(crit)[:TOP_K]]
     # Stage 2: the best subsets solved to convergence, ranked on all tie points.
     xt, ok = solve_subsets(param, v1[sel[top]], v2[sel[top]], xs[top])
@@ -299,7 +297,7 @@ def clean_tiepoints(
     top, xt = top[ok], xt[ok]
     r_all = subset_residuals(param, xt, v1, v2, squared=True)
     h = max(P + 1, int(np.floor(h_fraction * n)))
-    ibest = int(np.argmin(_criterion(r_all, h, kind)))
+    ibest = int(np.argmin(trimmed_criterion(r_all, h, kind)))
     best, x_ref = top[ibest], xt[ibest]
     n_solved = int(np.sum(finite))
     res_ref = np.sqrt(subset_residuals(param, x_ref[None], v1, v2)[0] ** 2)
@@ -317,16 +315,21 @@ def clean_tiepoints(
     monitor = None
     if stage is None:
         inl = lms_in
-    elif stage == "ransac":
-        thr = ransac_threshold_px if ransac_threshold_px is not None else cutoff * s0
-        inl = _ransac(l, c, sig, lms_in, (R_ref, b_ref), thr, model)
     else:
-        # the search runs over the tie points in front of both cameras only
-        keep = np.flatnonzero(front)
-        inl_f, monitor = _forward_search(l[keep], c, sig[keep], res_ref[keep], (R_ref, b_ref),
-                                         fs_level, m0=int(0.8 * lms_in.sum()))
-        inl = np.zeros(n, dtype=bool)
-        inl[keep[inl_f]] = True
+        p_ref = parametrisation_for("asymmetric", "auto", b_ref, 1.0)
+        x_ref = params_from_relative(p_ref, R_ref, b_ref)
+        hooks = coplanarity_hooks(l, c, sig, p_ref, x_ref)
+        A0, y0 = hooks.linearise(x_ref)
+        if stage == "ransac":
+            thr = ransac_threshold_px if ransac_threshold_px is not None else cutoff * s0
+            inl = ransac(A0, y0, start=lms_in, threshold=thr, max_refits=RANSAC_REFITS,
+                         hooks=hooks).inliers
+        else:
+            m0 = max(P + 2, int(FS_START_FRACTION * lms_in.sum()))
+            first = np.flatnonzero(lms_in)[np.argsort(res_ref[lms_in], kind="stable")[:m0]]
+            fs = forward_search(A0, y0, start=first, hooks=hooks)
+            inl = ~fs.outliers
+            monitor = _fs_monitor(fs)
     ro, inl = _final_adjustment(xe1, xe2, c, sig, inl, model, (R_ref, b_ref))
     return _finish(method, inl, ~lms_in, ro, s0, sel[best], zp, len(combos), n_solved,
                    monitor, xe1, l, c)
@@ -361,130 +364,61 @@ def _all_residuals(ro: RelativeOrientation, l: np.ndarray, c: float) -> np.ndarr
     return CoplanarityModel(ro.param, c).point_residuals(ro.params, l)
 
 
-def _ransac(l, c, sig, start_mask, start, thr, model, max_rounds: int = 20) -> np.ndarray:
-    """Thesis RANSAC from the LMS reference subset: fit, classify by |r| <= thr, refit until stable."""
-    inl = start_mask.copy()
-    R, b = start
-    v1, v2 = image_vectors(l[:, :2], c), image_vectors(l[:, 2:], c)
-    for _ in range(max_rounds):
-        ro = relative_orientation(l[inl, :2], l[inl, 2:], c, sigmas=sig[inl], model=model,
-                                  start=(R, b))
-        new = (_all_residuals(ro, l, c) <= thr) & in_front(ro.R, ro.b, v1, v2)
-        R, b = ro.R, ro.b
-        if np.array_equal(new, inl) or new.sum() < P + 1:
-            break
-        inl = new
-    return inl
+FS_START_FRACTION = 0.8
+"""The Forward Search starts from this fraction of the LMS/LTS inliers, those with the smallest
+residuals under the reference subset's orientation, and is monitored from there: from the
+5-point subset itself (FSDA's default start) the scale of the first subsets, a handful of
+nearly exactly coplanar points, is so small that FSR's early-part rule signals at m ~ 20 on
+clean data (2 of 24 synthetic pairs with 10 % wrong matches)."""
+
+RANSAC_REFITS = 19
+"""Refits of the thesis's RANSAC on its consensus set after the fit of the LMS inliers (at most
+20 adjustments in all) before the set is taken as it is."""
 
 
-def fs_envelope(m: np.ndarray, n: int | np.ndarray, level: float) -> np.ndarray:
-    """Envelope of the minimum deletion residual at subset size m of n (Riani, Atkinson & Cerioli
-    2009, order-statistic argument): the (m+1)-th order statistic of n |N(0,1)| at ``level``,
-    inflated by the consistency factor of the variance estimated from the m smallest residuals,
-    Var(Z | |Z| < a) = 1 - 2 a phi(a) / (2 Phi(a) - 1), a = Phi^-1((1 + m/n)/2)."""
-    from scipy import special  # on use: importing scipy.special takes ~0.4 s
+def coplanarity_hooks(l: np.ndarray, c: float, sig: np.ndarray, param: Parametrisation,
+                      x0: np.ndarray) -> ModelHooks:
+    """The coplanarity model for the robust engines (:mod:`tmmkit.robust.hooks`).
 
-    m = np.asarray(m, dtype=float)
-    # scipy.special's functions behind scipy.stats' beta.ppf, norm.ppf, norm.pdf and norm.cdf
-    q = special.betaincinv(m + 1, n - m, level)
-    x = special.ndtri((1.0 + q) / 2.0)
-    a = special.ndtri((1.0 + m / n) / 2.0)
-    pdf = np.exp(-(a**2) / 2.0) / _SQRT_2PI
-    var = 1.0 - 2.0 * a * pdf / (2.0 * special.ndtr(a) - 1.0)
-    return x / np.sqrt(var)
-
-
-_SQRT_2PI = np.sqrt(2 * np.pi)
-
-
-def _forward_search(l, c, sig, res_ref, start, level, m0: int):
-    """Forward Search on the coplanarity model linearised at the current estimate.
-
-    Linearised, condition i reads a_i dx + w_i = -b_i v_i; with y_i = -w_i / sqrt(M_i),
-    X_i = a_i / sqrt(M_i) (M_i = b_i Qll_i b_i') it is a linear regression with unit variance.
-    The subset of size m is fitted by least squares; the deletion residual of a unit outside is
-    r_i = e_i / (s_m sqrt(1 + h_i)) (eq 15); the next subset holds the m + 1 units with the
-    smallest residuals. The model is re-linearised at the subset's solution every RELINEARISE
-    steps. Signal: the minimum deletion residual above the ``level`` envelope at one step and
-    above the 99 % envelope at the next; the number of clean units is then found by
-    superimposing the envelopes of smaller samples (Riani, Atkinson & Cerioli 2009): the largest
-    n* whose 99 % envelope contains the whole trajectory up to n* - 1.
+    - ``linearise(x)``: condition i, g_i(x + dx) ~ g_i + a_i dx with the variance
+      M_i = b_i Qll_i b_i' of its observations (b_i = dg_i/dl_i), whitened: rows a_i / sqrt(M_i)
+      and observations (a_i x - g_i) / sqrt(M_i), so that least squares gives the Gauss-Newton
+      estimate itself; the residual of a tie point is then g_i / sqrt(M_i) (unit variance).
+    - ``fit(mask)``: the Gauss-Helmert adjustment (:func:`tmmkit.photo.relor.adjust`) of those tie
+      points in ``param``, from the previous fit (first: x0).
+    - ``distances(x)``: |g| / |dg/dl| [px] of every tie point (module docstring).
+    - ``unit_valid(x)``: cheirality, the tie points in front of both cameras.
     """
-    n = len(l)
-    m0 = int(min(max(m0, P + 2), n - 1))
-    first = np.argsort(res_ref)[:m0]
-    param = parametrisation_for("asymmetric", "auto", start[1], 1.0)
     model = CoplanarityModel(param, c)
-    x = params_from_relative(param, *start)
-    inside = np.zeros(n, dtype=bool)
-    inside[first] = True
+    v1, v2 = image_vectors(l[:, :2], c), image_vectors(l[:, 2:], c)
     var_l = sig**2
-    rmin, subsets = [], []
-    beta = np.zeros(P)  # the subset's update of the linearisation point x
-    for m in range(m0, n):
-        if (m - m0) % RELINEARISE == 0:
-            x = x + beta
-            g = model.conditions(x, l)
-            A, B = model.jacobians(x, l)
-            sM = np.sqrt(np.einsum("iq,iq->i", B * B, var_l))
-            X, y = A / sM[:, None], -g / sM
-            Xy = np.column_stack([X, y])
-        Z = Xy[inside]
-        G = Z.T @ Z  # (X'X, X'y) of the subset
-        try:
-            Ninv = np.linalg.inv(G[:P, :P])
-        except np.linalg.LinAlgError:
-            raise NumericalError("Forward Search: singular subset") from None
-        beta = Ninv @ G[:P, P]
-        e = y - X @ beta
-        e_in = e[inside]
-        s2 = float(e_in @ e_in) / max(m - P, 1)
-        hlev = np.einsum("ij,ij->i", X @ Ninv, X)
-        # deletion residuals outside the subset (eq 15), scaled residuals inside
-        infl = np.where(inside, np.maximum(1.0 - hlev, 1e-9), 1.0 + hlev)
-        score = np.abs(e) / np.sqrt(s2 * infl)
-        out = ~inside
-        rmin.append(float(score[out].min()))
-        subsets.append(inside)
-        inside = np.zeros(n, dtype=bool)
-        inside[np.argpartition(score, m)[: m + 1]] = True
-    sizes_a, rmin_a = np.arange(m0, n), np.array(rmin)
-    env99 = fs_envelope(sizes_a, n, 0.99)
-    envL = fs_envelope(sizes_a, n, level)
-    above = rmin_a > envL
-    follow = np.r_[rmin_a[1:] > env99[1:], True]
-    hits = np.flatnonzero(above & follow)
-    clean = n
-    m_signal = None
-    if len(hits):
-        m_signal = int(sizes_a[hits[0]])
-        clean = m_signal
-        # Only the steps from the signal on can leave a smaller sample's envelope: at a given m
-        # the envelope of n* < n lies above that of n.
-        nst = np.arange(m_signal + 1, n + 1)
-        late = sizes_a >= m_signal
-        k = _first_exit(sizes_a[late], rmin_a[late], nst)
-        clean = int(nst[k - 1]) if k > 0 else m_signal
-    inl = np.ones(n, dtype=bool) if clean >= n else subsets[clean - m0]
-    monitor = {"m": sizes_a.tolist(), "min_deletion_residual": rmin_a.tolist(),
-               "envelope_99": env99.tolist(), f"envelope_{level:g}": envL.tolist(),
-               "signal_m": m_signal, "n_clean": int(inl.sum())}
-    return inl, monitor
+    last = [np.asarray(x0, dtype=float)]
+
+    def linearise(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        g = model.conditions(x, l)
+        A, B = model.jacobians(x, l)
+        sM = np.sqrt(np.einsum("iq,iq->i", B * B, var_l))
+        return A / sM[:, None], (A @ x - g) / sM
+
+    def fit(mask: np.ndarray) -> np.ndarray:
+        last[0] = adjust(l[mask], c, param, last[0], sig[mask]).params
+        return last[0]
+
+    return ModelHooks(
+        linearise=linearise, fit=fit,
+        distances=lambda x: model.point_residuals(x, l),
+        unit_valid=lambda x: in_front(*param.relative(x), v1, v2),
+    )
 
 
-def _first_exit(m: np.ndarray, rmin: np.ndarray, n_star: np.ndarray, block: int = 8) -> int:
-    """Index of the first sample size in ``n_star`` whose 99 % envelope the trajectory (rmin at
-    the subset sizes m) leaves at some m < n*; len(n_star) when it stays inside all of them.
-    The envelopes are evaluated ``block`` sample sizes at a time, up to the first exit."""
-    for start in range(0, len(n_star), block):
-        mm, nn = np.meshgrid(m, n_star[start:start + block])
-        valid = mm < nn
-        env = np.full(mm.shape, np.inf)
-        env[valid] = fs_envelope(mm[valid], nn[valid], 0.99)
-        exits = np.any(rmin[None, :] > env, axis=1)
-        if exits.any():
-            return start + int(np.argmax(exits))
-    return len(n_star)
+def _fs_monitor(fs) -> dict:
+    """The Forward Search's monitoring for the report and the plot (99 % and 99.9 % envelopes)."""
+    mon = fs.extras["monitoring"]
+    env = fs.extras["envelopes"]
+    return {"m": mon[:, 0].astype(int).tolist(), "min_deletion_residual": mon[:, 1].tolist(),
+            "envelope_99": env[0.99].tolist(), "envelope_99.9": env[0.999].tolist(),
+            "signal_m": fs.extras["signal_m"], "n_clean": int((~fs.outliers).sum()),
+            "reason": fs.extras["reason"]}
 
 
 def outlier_clusters(xe1: np.ndarray, outliers: np.ndarray, residuals: np.ndarray,

@@ -26,6 +26,14 @@ Model y = A x + e, A (m x n) with its intercept column; residuals in the units o
    (``rule="t"``). The outliers are the units outside the subset judged homogeneous; as FSDA,
    units identical (in a_i and y_i) to an outlier are outliers too.
 
+Nonlinear models (:class:`~tmmkit.robust.hooks.ModelHooks`): ``start`` may be the initial
+subset itself (FSDA's ``bsb``; monitoring then starts at its size at the earliest); ``linearise``
+re-linearises the model at the subset's estimate every ``relinearise_every`` steps and at the
+stop (A and y are its linearisation at the start; residuals are those of the last
+linearisation); ``unit_valid`` restricts the search to the units admissible under the start fit
+(the envelopes are those of that number of units) and flags as outliers the units not admissible
+under the start or the final estimate (``extras["inadmissible"]``).
+
 The search is incremental: (A_k' A_k)^-1 and b_k follow each unit that enters or leaves by
 Sherman-Morrison rank-one updates (additions first, then removals); the inverse is refactorised
 from scratch every ``refactor_every`` steps and whenever a downdate is ill-conditioned. The cost
@@ -40,6 +48,7 @@ k = init ... m - 1, for the quantiles of :data:`~tmmkit.robust.fs_envelopes.QUAN
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -53,9 +62,10 @@ from tmmkit.robust.fs_envelopes import (
     mdr_envelopes,
     t_signal,
 )
+from tmmkit.robust.hooks import NO_HOOKS, ModelHooks
 from tmmkit.robust.lxs import fast_lts, lms_search, resolve_h
 from tmmkit.robust.result import RobustResult
-from tmmkit.robust.subsets import check_rank
+from tmmkit.robust.subsets import check_rank, given_subset
 
 
 def _inverse(As: np.ndarray) -> np.ndarray | None:
@@ -184,7 +194,7 @@ def forward_search(
     y: np.ndarray,
     *,
     weights: np.ndarray | None = None,
-    start: str = "lms",
+    start: str | np.ndarray = "lms",
     m0: int | None = None,
     init: int | None = None,
     rule: str = "fsr",
@@ -193,29 +203,86 @@ def forward_search(
     n_subsets: int = 1000,
     exhaustive_limit: int = 100_000,
     refactor_every: int = 200,
+    hooks: ModelHooks = NO_HOOKS,
     seed: int | None = 0,
 ) -> RobustResult:
-    """Forward Search with FSR's envelopes and signal rules; see the module docstring."""
+    """Forward Search with FSR's envelopes and signal rules; see the module docstring.
+
+    ``start`` may also be the initial subset itself (indices or a boolean mask: FSDA's ``bsb``),
+    e.g. the best elemental subset of a nonlinear model's own LMS; ``init`` is then at least its
+    size. ``hooks`` (:class:`~tmmkit.robust.hooks.ModelHooks`): ``linearise`` re-linearises a
+    nonlinear model (A, y are its linearisation at the start), ``unit_valid`` restricts the
+    search to the units admissible under the start fit; units not admissible under it or under
+    the final estimate are outliers (``extras["inadmissible"]``).
+    """
     A, y = check_design(A, y)
     m, n = A.shape
     if weights is not None:
         w = np.asarray(weights, dtype=float)
         if w.shape != (m,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
             raise InputError(f"weights must be {m} finite positive numbers")
-        sw = np.sqrt(w)
     else:
-        sw = np.ones(m)
-    Aw, yw = A * sw[:, None], y * sw
+        w = np.ones(m)
+    sw = np.sqrt(w)
     if m < n + 3:
         raise InputError(f"the Forward Search needs m >= n + 3 observations (m = {m}, n = {n})")
-    check_rank(Aw)
+    check_rank(A * sw[:, None])
     if rule not in ("fsr", "t"):
         raise InputError(f"rule must be 'fsr' or 't', got {rule!r}")
-    init = init_default(m, n) if init is None else int(init)
-    m0 = n if m0 is None else int(m0)
-    if not n <= m0 <= init or not n + 1 <= init < m:
-        raise InputError(f"need n = {n} <= m0 = {m0} <= init = {init} < m = {m}, init > n")
+    given = None
+    if not isinstance(start, str):
+        if m0 is not None:
+            raise InputError("give either m0 or the initial subset as start, not both")
+        given = given_subset(start, m, n)
+        start = "given"
+    elif start not in ("lms", "lts"):
+        raise InputError(f"start must be 'lms', 'lts' or a subset, got {start!r}")
+    search = dict(rule=rule, t_prob=t_prob, h=h, n_subsets=n_subsets,
+                  exhaustive_limit=exhaustive_limit, refactor_every=refactor_every, seed=seed)
+    if hooks.unit_valid is None:
+        return _search(A, y, sw, start, given, m0, init, hooks, **search)
+    # the search runs over the units admissible under the start fit
+    ins0, x0 = _start_fit(A * sw[:, None], y * sw, start, given, m0, n, h, n_subsets,
+                          exhaustive_limit, seed)
+    keep = np.flatnonzero(hooks.valid_units(x0, m))
+    if keep.size < n + 3:
+        raise InputError(f"the Forward Search needs n + 3 = {n + 3} admissible units, "
+                         f"{keep.size} are")
+    lin = hooks.linearise
+    sub = replace(hooks, unit_valid=None,
+                  linearise=None if lin is None else lambda x: tuple(a[keep] for a in lin(x)))
+    pos = np.searchsorted(keep, ins0[np.isin(ins0, keep)])
+    res = _search(A[keep], y[keep], sw[keep], "given", pos if pos.size >= n else None,
+                  None, init, sub, **search)
+    bad = ~hooks.valid_units(res.params, m)
+    bad[np.setdiff1d(np.arange(m), keep)] = True
+    outliers = bad.copy()
+    outliers[keep] |= res.outliers
+    ex = dict(res.extras)
+    ex["entry_order"] = keep[ex["entry_order"]]
+    ex["start_subset"] = keep[ex["start_subset"]]
+    ex["inadmissible"] = np.flatnonzero(bad)
+    residuals = np.full(m, np.nan)
+    residuals[keep] = res.residuals
+    if lin is None:
+        residuals = y - A @ res.params
+    return RobustResult(method=res.method, params=res.params, residuals=residuals,
+                        weights=(~outliers).astype(float), outliers=outliers, scale=res.scale,
+                        iterations=res.iterations, converged=res.converged, extras=ex)
+
+
+def _start_fit(Aw, yw, start, given, m0, n, h, n_subsets, exhaustive_limit, seed):
+    """(initial subset, its fit): the given subset, or the LMS / LTS start (module docstring)."""
+    m = Aw.shape[0]
+    if given is not None:
+        x = np.linalg.lstsq(Aw[given], yw[given], rcond=None)[0]
+        r2 = np.where(np.isin(np.arange(m), given), -1.0, (yw - Aw @ x) ** 2)
+        ins0 = _start_subset(Aw, r2, given.size)
+        if ins0.size > given.size:
+            x = np.linalg.lstsq(Aw[ins0], yw[ins0], rcond=None)[0]
+        return ins0, x
     hh = resolve_h(h, m, n)
+    m0 = n if m0 is None else int(m0)
     rng = np.random.default_rng(seed)
     if start == "lms":
         raw, _, _, _, best_subset = lms_search(
@@ -223,19 +290,40 @@ def forward_search(
             intercept_adjust=False, chebyshev=False,
         )
         if m0 == n:
-            ins0 = _start_subset(Aw, np.where(np.isin(np.arange(m), best_subset), -1.0,
-                                              (yw - Aw @ raw) ** 2), m0)
-        else:
-            ins0 = _start_subset(Aw, (yw - Aw @ raw) ** 2, m0)
-    elif start == "lts":
-        raw, *_ = fast_lts(Aw, yw, hh, rng)
-        ins0 = _start_subset(Aw, (yw - Aw @ raw) ** 2, m0)
-    else:
-        raise InputError(f"start must be 'lms' or 'lts', got {start!r}")
+            return _start_subset(Aw, np.where(np.isin(np.arange(m), best_subset), -1.0,
+                                              (yw - Aw @ raw) ** 2), m0), raw
+        return _start_subset(Aw, (yw - Aw @ raw) ** 2, m0), raw
+    raw, *_ = fast_lts(Aw, yw, hh, rng)
+    return _start_subset(Aw, (yw - Aw @ raw) ** 2, m0), raw
+
+
+def _search(A, y, sw, start, given, m0, init, hooks, *, rule, t_prob, h, n_subsets,
+            exhaustive_limit, refactor_every, seed) -> RobustResult:
+    """The search itself (module docstring) on the whitened rows, from the start subset."""
+    m, n = A.shape
+    Aw, yw = A * sw[:, None], y * sw
+    k_given = None if given is None else given.size
+    init = init_default(m, n) if init is None else int(init)
+    if k_given is not None:
+        init = max(init, k_given)
+    m_first = n if m0 is None else int(m0)
+    if (k_given is None and not n <= m_first <= init) or not n + 1 <= init < m:
+        raise InputError(f"need n = {n} <= m0 = {m_first} <= init = {init} < m = {m}, init > n")
+    if start == "given" and given is None:  # an admissible start too small: the LMS start
+        start = "lms"
+    ins0, _ = _start_fit(Aw, yw, start, given, m0, n, h, n_subsets, exhaustive_limit, seed)
     k0 = ins0.size
+    if k0 > init:
+        raise InputError(f"the initial subset ({k0} units) is larger than init = {init}")
     ins = np.zeros(m, dtype=bool)
     ins[ins0] = True
     fit = _Subset(Aw, yw, ins)
+    every = int(hooks.relinearise_every)
+
+    def relinearise(x):
+        Al, yl = hooks.linearise(x)
+        Al, yl = check_design(Al, yl)
+        return Al * sw[:, None], yl * sw
 
     ks = np.arange(k0, m + 1)
     coefs = np.empty((ks.size, n))
@@ -245,10 +333,17 @@ def forward_search(
     entered[~ins] = m + 1
     # leverages a_i' P a_i as one matrix-vector product with the products a_ij a_il (j <= l)
     ju, lu = np.triu_indices(n)
-    quad = Aw[:, ju] * Aw[:, lu] if m * ju.size <= 20_000_000 else None
     twice = np.where(ju == lu, 1.0, 2.0)
-    AF = np.asfortranarray(Aw)
+    quad = AF = None
     for j, k in enumerate(ks):
+        if hooks.linearise is not None and j > 0 and j % every == 0:
+            Aw, yw = relinearise(fit.b)
+            fit.A, fit.y = Aw, yw
+            fit.refactor()
+            quad = None
+        if quad is None:
+            quad = Aw[:, ju] * Aw[:, lu] if m * ju.size <= 20_000_000 else False
+            AF = np.asfortranarray(Aw)
         b = fit.b
         coefs[j] = b
         e = yw - AF @ b
@@ -256,7 +351,7 @@ def forward_search(
         if k > n:
             s2[j] = np.dot(e2, fit.insf) / (k - n)
         if init <= k < m and s2[j] > 0:
-            if quad is not None:
+            if quad is not False:
                 lev = quad @ (fit.P[ju, lu] * twice)
             else:
                 lev = np.einsum("ij,ij->i", Aw @ fit.P, Aw)
@@ -278,6 +373,9 @@ def forward_search(
         sig = t_signal(rmin, m, n, init, t_prob)
     stop = sig.stop_m
     jstop = stop - k0
+    if stop < m and stop > k0 and hooks.linearise is not None:
+        # classify on the model linearised at the estimate of the homogeneous subset
+        Aw, yw = relinearise(coefs[jstop - 1])
     if stop >= m:
         clean = np.ones(m, dtype=bool)
     elif stop <= k0:
@@ -298,6 +396,7 @@ def forward_search(
     res_w = yw - Aw @ params
     dof = int((~outliers).sum()) - n
     scale = float(np.sqrt(np.sum(res_w[~outliers] ** 2) / dof)) if dof > 0 else 0.0
+    residuals = y - A @ params if hooks.linearise is None else res_w / sw
 
     mgrid = np.arange(init, m)
     env = mdr_envelopes(m, n, init, QUANTILES)
@@ -305,7 +404,7 @@ def forward_search(
     return RobustResult(
         method="forward-search",
         params=params,
-        residuals=y - A @ params,
+        residuals=residuals,
         weights=(~outliers).astype(float),
         outliers=outliers,
         scale=scale,

@@ -95,13 +95,26 @@ def _chunks(k: int, m: int):
         yield slice(s, min(k, s + step))
 
 
+CRITERIA = ("lms", "lts")
+
+
+def trimmed_criterion(r2: np.ndarray, h: int, kind: str) -> np.ndarray:
+    """The LMS / LTS criterion of squared residuals r2 along the last axis (eq 13-14):
+    ``"lms"`` the h-th smallest, ``"lts"`` the sum of the h smallest. Any model's residuals
+    (e.g. a nonlinear one's: :mod:`tmmkit.photo.cleaning`)."""
+    if kind not in CRITERIA:
+        raise InputError(f"criterion must be one of {', '.join(CRITERIA)}, got {kind!r}")
+    part = np.partition(r2, h - 1, axis=-1)
+    if kind == "lms":
+        return part[..., h - 1]
+    return part[..., :h].sum(axis=-1)
+
+
 def lts_objective(A: np.ndarray, y: np.ndarray, coef: np.ndarray, h: int) -> np.ndarray:
     """Sum of the h smallest squared residuals of each fit in ``coef`` (k, n) -> (k,)."""
     out = np.empty(coef.shape[0])
     for sl in _chunks(coef.shape[0], y.size):
-        r2 = (y[None, :] - coef[sl] @ A.T) ** 2
-        part = np.partition(r2, h - 1, axis=1)[:, :h]
-        out[sl] = part.sum(axis=1)
+        out[sl] = trimmed_criterion((y[None, :] - coef[sl] @ A.T) ** 2, h, "lts")
     return out
 
 
@@ -276,8 +289,7 @@ def lms_criterion(
     m = y.size
     for sl in _chunks(coef.shape[0], m):
         if intercept is None:
-            r2 = (y[None, :] - coef[sl] @ A.T) ** 2
-            crit[sl] = np.partition(r2, h - 1, axis=1)[:, h - 1]
+            crit[sl] = trimmed_criterion((y[None, :] - coef[sl] @ A.T) ** 2, h, "lms")
             continue
         c = coef[sl].copy()
         c[:, intercept] = 0.0
@@ -503,4 +515,5 @@ __all__ = [
     "random_subsets",
     "resolve_h",
     "reweight",
+    "trimmed_criterion",
 ]

@@ -10,6 +10,12 @@ inliers (OpenCV's classic RANSAC does not refit; ``refit=False`` reproduces that
   ``max_trials``. Samples are drawn and scored in vectorised batches.
 - ``start="lms"`` / ``"lts"`` (the thesis's choice): the reference subset is the clean subset of
   the LMS / LTS raw fit (its h units with the smallest squared residuals), fitted by LS.
+- ``start=subset`` (indices or a mask): that reference subset, fitted (LS, or the ``fit`` hook);
+  ``max_refits=k`` then refits on the consensus set and reclassifies until the set is stable
+  (at most k times: the thesis's RANSAC of the tie points, from the LMS reference subset).
+- Hooks (:class:`~tmmkit.robust.hooks.ModelHooks`, for a nonlinear model): ``fit`` replaces LS,
+  ``distances`` the distance below, ``is_model_valid`` discards a fit (scikit-learn's hook),
+  ``unit_valid`` removes the units it rejects from every consensus set (cheirality).
 - ``max_outlier_fraction=T`` (the thesis's loop): if more than T m units fall outside, the
   reference subset is redrawn (a random minimal sample) and the analysis restarts, up to
   ``max_trials`` times; otherwise stop. Without T, a start from LMS/LTS is a single pass.
@@ -24,7 +30,7 @@ inliers (OpenCV's classic RANSAC does not refit; ``refit=False`` reproduces that
   S0 / sqrt(1 + b^2), the orthogonal spread about the LMS line); for ``"mahalanobis"`` the
   threshold is t_q(m - n) itself.
 
-``extras``: ``n_trials``, ``threshold``, ``inlier_ratio``, ``distance``, ``start``,
+``extras``: ``n_trials``, ``n_refits``, ``threshold``, ``inlier_ratio``, ``distance``, ``start``,
 ``scale_used``, ``reference_subset``.
 """
 
@@ -37,10 +43,11 @@ from scipy import stats
 
 from tmmkit.adjustment.gauss_markov import check_design, wls
 from tmmkit.errors import InputError, SingularMatrixError
+from tmmkit.robust.hooks import NO_HOOKS, ModelHooks
 from tmmkit.robust.lxs import fast_lts, lms_search, resolve_h
 from tmmkit.robust.result import RobustResult
 from tmmkit.robust.scale import lms_scale
-from tmmkit.robust.subsets import check_rank, random_subsets, solve_subsets
+from tmmkit.robust.subsets import check_rank, given_subset, random_subsets, solve_subsets
 
 DISTANCES = ("residual", "mahalanobis", "orthogonal")
 
@@ -77,7 +84,7 @@ def ransac(
     y: np.ndarray,
     *,
     weights: np.ndarray | None = None,
-    start: str = "random",
+    start: str | np.ndarray = "random",
     distance: str = "residual",
     threshold: float | None = None,
     prob: float = 0.999,
@@ -87,24 +94,42 @@ def ransac(
     batch: int = 64,
     max_outlier_fraction: float | None = None,
     refit: bool = True,
+    max_refits: int = 0,
+    hooks: ModelHooks = NO_HOOKS,
     h: int | float | None = None,
     seed: int | None = 0,
 ) -> RobustResult:
-    """RANSAC (standard or the thesis's loop); see the module docstring."""
+    """RANSAC (standard or the thesis's loop); see the module docstring.
+
+    ``start`` may also be the reference subset itself (indices or a boolean mask: e.g. the clean
+    subset of a nonlinear model's own LMS). ``max_refits``: refit on the consensus set and
+    reclassify until it no longer changes, at most this many times (the thesis's variant for the
+    tie points; 0: one classification). ``hooks``: a nonlinear model's fit, distances and
+    validity checks (:mod:`tmmkit.robust.hooks`); A and y are then its linearisation at a start.
+    """
     A, y = check_design(A, y)
     m, n = A.shape
     if m <= n:
         raise InputError(f"need more observations (m = {m}) than unknowns (n = {n})")
     if distance not in DISTANCES:
         raise InputError(f"distance must be one of {', '.join(DISTANCES)}, got {distance!r}")
-    if start not in ("random", "lms", "lts"):
-        raise InputError(f"start must be 'random', 'lms' or 'lts', got {start!r}")
+    given = None
+    if not isinstance(start, str):
+        given = given_subset(start, m, n)
+        start = "given"
+    elif start not in ("random", "lms", "lts"):
+        raise InputError(f"start must be 'random', 'lms', 'lts' or a subset, got {start!r}")
     if distance == "orthogonal" and not (n == 2 and np.all(A[:, 0] == 1.0)):
         raise InputError("distance='orthogonal' needs a straight line: A = [1, x] (n = 2)")
     if not 0.0 < prob < 1.0 or not 0.0 < confidence < 1.0:
         raise InputError("prob and confidence must lie in (0, 1)")
     if max_outlier_fraction is not None and not 0.0 < max_outlier_fraction < 1.0:
         raise InputError("max_outlier_fraction must lie in (0, 1)")
+    if max_refits < 0:
+        raise InputError(f"max_refits must be >= 0, got {max_refits}")
+    if start == "random" and hooks.fit is not None:
+        raise InputError("random samples need the linear model: give the reference subset as "
+                         "start with a fit hook")
     sw = np.ones(m) if weights is None else np.sqrt(np.asarray(weights, dtype=float))
     if sw.shape != (m,) or not np.all(np.isfinite(sw)) or np.any(sw <= 0):
         raise InputError(f"weights must be {m} finite positive numbers")
@@ -128,22 +153,51 @@ def ransac(
     if scale <= 0 and distance == "mahalanobis":
         raise InputError("the robust scale is 0 (exact fit of most data): give `scale`")
 
+    def fit_units(units: np.ndarray) -> np.ndarray:
+        if hooks.fit is not None:
+            mask = np.zeros(m, dtype=bool)
+            mask[units] = True
+            return np.asarray(hooks.fit(mask), dtype=float)
+        return wls(Aw[units], yw[units])
+
     def score(coef, idx):
-        Pinv = _subset_inverse(Aw, idx) if distance == "mahalanobis" else None
-        d = _distances(Aw, yw, coef, distance, scale, Pinv)
+        if hooks.distances is not None:
+            d = np.array([hooks.distances(c) for c in coef])
+        else:
+            Pinv = _subset_inverse(Aw, idx) if distance == "mahalanobis" else None
+            d = _distances(Aw, yw, coef, distance, scale, Pinv)
         inl = d <= threshold
+        if hooks.unit_valid is not None:
+            inl &= np.array([hooks.valid_units(c, m) for c in coef])
+        if hooks.is_model_valid is not None:
+            inl &= np.array([hooks.model_valid(c, i) for c, i in zip(coef, idx, strict=True)])[:, None]
         cnt = inl.sum(axis=1)
         cost = np.where(inl, d * d, 0.0).sum(axis=1)
         return inl, cnt, cost
 
     n_trials = 0
+    n_refits = 0
     best_inl, best_cnt, best_cost, best_ref = None, -1, np.inf, None
-    if start in ("lms", "lts"):
-        ref = np.sort(np.argpartition((yw - Aw @ raw) ** 2, hh - 1)[:hh])
-        coef = wls(Aw[ref], yw[ref])[None, :]
-        inl, cnt, cost = score(coef, ref[None, :])
+    last_fit = None  # (units, parameters) of the last fit of the reference route
+    if start != "random":
+        if given is not None:
+            ref = given
+        else:
+            ref = np.sort(np.argpartition((yw - Aw @ raw) ** 2, hh - 1)[:hh])
+        coef = fit_units(ref)
+        inl, cnt, cost = score(coef[None, :], ref[None, :])
         n_trials = 1
         best_inl, best_cnt, best_cost, best_ref = inl[0], int(cnt[0]), float(cost[0]), ref
+        last_fit = (ref, coef)
+        while n_refits < max_refits and best_cnt >= n:
+            units = np.flatnonzero(best_inl)
+            coef = fit_units(units)
+            n_refits += 1
+            last_fit = (units, coef)
+            inl, cnt, cost = score(coef[None, :], units[None, :])
+            if np.array_equal(inl[0], best_inl) or cnt[0] < n:
+                break
+            best_inl, best_cnt, best_cost = inl[0], int(cnt[0]), float(cost[0])
         need_more = (
             max_outlier_fraction is not None and m - best_cnt > max_outlier_fraction * m
         )
@@ -179,10 +233,11 @@ def ransac(
         raise SingularMatrixError("RANSAC found no non-singular sample with enough inliers")
 
     inliers = best_inl.copy()
-    if refit:
-        params = wls(Aw[inliers], yw[inliers])
+    units = np.flatnonzero(inliers) if refit else np.asarray(best_ref)
+    if last_fit is not None and np.array_equal(last_fit[0], units):
+        params = last_fit[1]
     else:
-        params = wls(Aw[best_ref], yw[best_ref])
+        params = fit_units(units)
     res_w = yw - Aw @ params
     dof = int(inliers.sum()) - n
     s_fit = float(np.sqrt(np.sum(res_w[inliers] ** 2) / dof)) if dof > 0 else 0.0
@@ -199,6 +254,7 @@ def ransac(
         ),
         extras={
             "n_trials": n_trials,
+            "n_refits": n_refits,
             "threshold": float(threshold),
             "inlier_ratio": best_cnt / m,
             "distance": distance,

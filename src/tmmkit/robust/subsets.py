@@ -138,3 +138,17 @@ def candidate_fits(
             "every elemental subset drawn is singular or ill-conditioned (rank-deficient design?)"
         )
     return coef, idx, exhaustive
+
+
+def given_subset(start: np.ndarray, m: int, n: int) -> np.ndarray:
+    """Sorted distinct indices of a subset of m units given as indices or a boolean mask of
+    length m (a start subset given to RANSAC or the Forward Search); at least n of them."""
+    s = np.asarray(start)
+    if s.dtype == bool:
+        if s.shape != (m,):
+            raise InputError(f"a subset given as a mask needs {m} booleans")
+        s = np.flatnonzero(s)
+    s = np.unique(s.astype(np.intp))
+    if s.size < n or s[0] < 0 or s[-1] >= m:
+        raise InputError(f"the start subset needs at least n = {n} distinct units of 0..{m - 1}")
+    return s
