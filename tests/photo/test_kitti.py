@@ -27,7 +27,7 @@ def test_kitti_pairs_rotation_against_poses(kitti):
     P = np.loadtxt(kitti / "calib.txt")[0].reshape(3, 4)
     f, cx, cy = P[0, 0], P[0, 2], P[1, 2]
     poses = np.loadtxt(kitti / "poses.txt").reshape(-1, 3, 4)
-    ours, theirs = [], []
+    ours, theirs, direction = [], [], []
     for i in range(0, 40, 8):
         a = cv2.imread(str(kitti / "image_l" / f"{i:06d}.png"), cv2.IMREAD_GRAYSCALE)
         b = cv2.imread(str(kitti / "image_l" / f"{i + 1:06d}.png"), cv2.IMREAD_GRAYSCALE)
@@ -39,6 +39,10 @@ def test_kitti_pairs_rotation_against_poses(kitti):
         r = clean_tiepoints(xe1, xe2, f, sigmas=0.5, method="lms+ransac")
         assert r.orientation.base_parametrisation.startswith("asymmetric, bz fixed")
         ours.append(np.degrees(rotation_angle(r.orientation.R.T @ R_true)))
+        # translation direction: the centre of camera i + 1 in the frame of image i (y up)
+        b_true = S @ poses[i][:, :3].T @ (poses[i + 1][:, 3] - poses[i][:, 3])
+        cosb = r.orientation.b @ b_true / np.linalg.norm(r.orientation.b) / np.linalg.norm(b_true)
+        direction.append(np.degrees(np.arccos(min(cosb, 1.0))))
         n1 = np.column_stack([xe1[:, 0], -xe1[:, 1]]) / f
         n2 = np.column_stack([xe2[:, 0], -xe2[:, 1]]) / f
         cv2.setRNGSeed(i)
@@ -47,3 +51,5 @@ def test_kitti_pairs_rotation_against_poses(kitti):
         theirs.append(np.degrees(rotation_angle(opencv_to_photo(R, t)[0].T @ R_true)))
     assert np.median(ours) < 0.06, ours
     assert np.median(ours) < np.median(theirs), (ours, theirs)
+    # all 50 pairs (benchmarks/bench_kitti_pairs.py, 4000 features): median 0.29 deg, max 0.62
+    assert np.median(direction) < 0.5 and max(direction) < 1.0, direction
