@@ -132,3 +132,17 @@ def test_exactly_coplanar_points_behind_a_camera_are_outliers(method):
     assert d["n_inliers"] == d["n_in_front"]
     assert not r.inliers[behind].any()
     assert np.degrees(rotation_angle(r.orientation.R.T @ pair.R)) < 0.05
+
+
+@pytest.mark.parametrize("method", ["lms+fs", "lms+ransac"])
+def test_cheirality_in_the_subset_criterion_rejects_the_planar_twin(method):
+    # A planar facade with 20 % wrong matches (benchmarks/bench_relor.py, trial 8): the best
+    # 5-point subset by LMS alone is the twin solution (5.6 deg off), which puts about half of
+    # the points behind a camera; once cheirality was enforced that locked the twin in (70
+    # inliers). Counting the points behind a camera as infinite residuals in the criterion
+    # picks a subset near the true solution.
+    pair = synthetic_pair(150, scene="planar", base="sideways", seed=8007)
+    x1, x2, out = add_wrong_matches(pair, 0.2, seed=8008)
+    r = clean_tiepoints(x1, x2, pair.c, sigmas=0.15, method=method, seed=8)
+    assert np.degrees(rotation_angle(r.orientation.R.T @ pair.R)) < 1.0
+    assert r.inliers.sum() >= 110 and np.sum(r.inliers & out) <= 5

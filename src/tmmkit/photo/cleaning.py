@@ -246,10 +246,13 @@ def clean_tiepoints(
 
     xe1, xe2: image coordinates (xi, eta) [px, y up, from the principal point]; c [px].
     ``cutoff``: multiple of S0 beyond which LMS flags a point; ``ransac_threshold_px``: RANSAC
-    residual threshold (default ``cutoff`` x S0); ``h_fraction``: the LMS/LTS coverage h = floor(h_fraction n). The thesis's (and
-    Rousseeuw's) default h = floor((n + p + 1)/2) breaks down at 50 % wrong matches; tmmkit's
-    default 0.4 tolerates up to 60 % of wrong matches that do not agree with each other (they
-    are random, as wrong matches are), at no cost in the final estimate, which is refitted.
+    residual threshold (default ``cutoff`` x S0); ``h_fraction``: the LMS/LTS coverage
+    h = floor(h_fraction n). The thesis's (and Rousseeuw's) default h = floor((n + p + 1)/2)
+    breaks down at 50 % wrong matches; tmmkit's default 0.4 tolerates up to 60 % of wrong
+    matches that do not agree with each other (they are random, as wrong matches are), at no
+    cost in the final estimate, which is refitted. Image sigmas ``sigmas`` [px]: one value, (4,)
+    or per point (n, 4) (e.g. :func:`tmmkit.photo.matching.keypoint_sigmas`); they weight the
+    adjustments and the Forward Search's linearised model.
     """
     if method not in METHODS:
         raise InputError(f"cleaning method must be one of {', '.join(METHODS)}, got {method!r}")
@@ -296,6 +299,10 @@ def clean_tiepoints(
         raise NumericalError("no 5-point subset could be solved: the tie points are degenerate")
     top, xt = top[ok], xt[ok]
     r_all = subset_residuals(param, xt, v1, v2, squared=True)
+    # cheirality in the criterion: a tie point behind a camera under a subset's solution counts
+    # as an infinite residual (on a planar facade the twin solution fits as well as the true one
+    # but puts about half of the points behind a camera)
+    r_all[~np.array([_oriented(param, x, v1, v2)[2] for x in xt])] = np.inf
     h = max(P + 1, int(np.floor(h_fraction * n)))
     ibest = int(np.argmin(trimmed_criterion(r_all, h, kind)))
     best, x_ref = top[ibest], xt[ibest]
@@ -304,11 +311,7 @@ def clean_tiepoints(
     s0 = lms_scale(res_ref, P)
     if not s0 > 0:
         s0 = float(np.median(res_ref)) or 1e-6
-    R_ref, b_ref = param.relative(x_ref)
-    front = in_front(R_ref, b_ref, v1, v2)
-    if np.mean(front) < 0.5:  # the reference's base points the wrong way: its twin
-        b_ref = -b_ref
-        front = in_front(R_ref, b_ref, v1, v2)
+    R_ref, b_ref, front = _oriented(param, x_ref, v1, v2)
     # cheirality: a tie point behind either camera is an outlier whatever its residual
     lms_in = (res_ref <= cutoff * s0) & front
     stage = method.split("+")[1] if "+" in method else None
@@ -333,6 +336,19 @@ def clean_tiepoints(
     ro, inl = _final_adjustment(xe1, xe2, c, sig, inl, model, (R_ref, b_ref))
     return _finish(method, inl, ~lms_in, ro, s0, sel[best], zp, len(combos), n_solved,
                    monitor, xe1, l, c)
+
+
+def _oriented(param: Parametrisation, x: np.ndarray, v1: np.ndarray, v2: np.ndarray):
+    """(R, b, in front) of the solution x, with the sign of the base that puts more tie points
+    in front of both cameras (the sign of the fixed component is the parametrisation's choice,
+    not the data's): the cheirality of every tie point under it."""
+    R, b = param.relative(x)
+    front = in_front(R, b, v1, v2)
+    if np.mean(front) < 0.5:
+        flipped = in_front(R, -b, v1, v2)
+        if flipped.sum() > front.sum():
+            return R, -b, flipped
+    return R, b, front
 
 
 FINAL_ROUNDS = 5
