@@ -37,9 +37,30 @@ SCENARIOS = st.fixed_dictionaries({}, optional={
         "grid_step_m": st.floats(-1, 5), "density_per_m2": st.floats(-1, 60)}),
 })
 
+PLAUSIBLE = st.fixed_dictionaries({
+    "camera": st.fixed_dictionaries({}, optional={
+        "preset": st.sampled_from(["lowcost", "action", "fullframe"]),
+        "focal_mm": st.floats(0.5, 50), "pixel_um": st.floats(0.3, 20)}),
+    "survey": st.fixed_dictionaries({}, optional={
+        "overlap_pct": st.floats(1, 99), "n_tp": st.integers(5, 200),
+        "tp_sigma_px": st.floats(0.01, 5), "gross_error_rate": st.floats(0, 0.4),
+        "shared_observations": st.booleans()}),
+    "trajectory": st.fixed_dictionaries({"length_m": st.floats(1, 25)}, optional={
+        "kind": st.sampled_from(["straight", "curved"]),
+        "radius_m": st.one_of(st.floats(-200, -8), st.floats(8, 200)),
+        "slope_deg": st.floats(-30, 30), "camera_height_m": st.floats(0.1, 15),
+        "look": st.sampled_from(["left", "right"]), "divergence_deg": st.floats(-20, 20)}),
+    "facade": st.fixed_dictionaries({}, optional={
+        "distance_m": st.floats(0.6, 30), "height_m": st.floats(0.5, 30),
+        "relief_m": st.floats(0, 2)}),
+    "distribution": st.fixed_dictionaries({}, optional={
+        "kind": st.sampled_from(["grid", "halton", "bands"]),
+        "grid_step_m": st.floats(0.05, 2), "density_per_m2": st.floats(1, 60)}),
+})
+
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(SCENARIOS)
+@given(st.one_of(SCENARIOS, PLAUSIBLE))
 def test_a_scenario_is_refused_by_name_or_simulated(data):
     try:
         sc = make_scenario(data)

@@ -123,11 +123,12 @@ def build_design(sc: Scenario) -> Design:
         (i1, _), (i2, _) = seen[k], seen[k + 1]
         common = np.intersect1d(i1, i2, assume_unique=True)
         if len(common) < n_tp:
-            need = ("survey.overlap_pct (or the distribution's density)"
-                    if len(common) < MIN_TIE_POINTS else "survey.n_tp or survey.overlap_pct")
+            need = ("raise survey.overlap_pct (or the distribution's density)"
+                    if len(common) < MIN_TIE_POINTS
+                    else "lower survey.n_tp or raise survey.overlap_pct")
             raise TooFewTiePoints(
                 f"pair {k} ({poses.s[k]:.1f}-{poses.s[k + 1]:.1f} m) shares {len(common)} "
-                f"object points, fewer than survey.n_tp = {n_tp}: raise {need}",
+                f"object points, fewer than survey.n_tp = {n_tp}: {need}",
                 k, len(common))
         pick = np.argsort(pts.priority[common], kind="stable")[:n_tp]
         chosen.append(common[pick])

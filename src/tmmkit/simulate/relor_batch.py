@@ -1,5 +1,6 @@
 """Many asymmetric relative orientations at once: the Gauss-Helmert adjustment of
-:mod:`tmmkit.photo.relor` vectorised over a batch of pairs (Monte Carlo runs x pairs).
+:mod:`tmmkit.photo.relor` for a batch of pairs (Monte Carlo runs x pairs), its linearisation
+and normal equations in one compiled loop (:mod:`tmmkit._jit`), the 5 x 5 solves batched.
 
 Model (thesis eq 78-82, the conventions of :mod:`tmmkit.photo.coplanarity`): image vectors
 v = (xi, eta, -c) [px]; unknowns x = (by, bz, omega, phi, kappa) with bx fixed (the scale is
@@ -22,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tmmkit._jit import jit
+from tmmkit.errors import NumericalError
 
 ITERATIONS = 4
 """Gauss-Helmert iterations from the true orientation (the correction shrinks about five-fold
@@ -110,6 +112,8 @@ def _linearise(E, l, lh, c, q, A, B, w, m, N, u):  # pragma: no cover - compiled
                 wi += B[p, i, j] * (l[p, i, j] - lh[p, i, j])
                 mi += B[p, i, j] * B[p, i, j]
             mi *= q
+            if not mi > 0.0:  # a degenerate pair (no base): NaN, caught by the callers
+                mi = np.nan
             w[p, i], m[p, i] = wi, mi
             for a in range(5):
                 Aa = A[p, i, a] / mi
@@ -130,6 +134,15 @@ def _update(A, B, w, m, dx, l, q, lh):  # pragma: no cover - compiled
             k = -k / m[p, i] * q
             for j in range(4):
                 lh[p, i, j] = l[p, i, j] + B[p, i, j] * k
+
+
+def _solve(N: np.ndarray, u: np.ndarray | None) -> np.ndarray:
+    """N^-1 u (N^-1 when u is None) for the batch; NumericalError for a singular pair."""
+    try:
+        return np.linalg.inv(N) if u is None else np.linalg.solve(N, u[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        raise NumericalError("relative orientation: a pair's normal matrix is singular (its tie "
+                             "points do not determine the orientation)") from None
 
 
 def adjust_batch(l: np.ndarray, c: float, bx: np.ndarray, x0: np.ndarray, sigma: float, *,
@@ -159,10 +172,10 @@ def adjust_batch(l: np.ndarray, c: float, bx: np.ndarray, x0: np.ndarray, sigma:
         _linearise(_forms(x, bx), l, lh, float(c), q, A, B, w, m, N, u)
         if it == max(1, iterations):
             break  # the last linearisation: at the solution, for the cofactor
-        dx = -np.linalg.solve(N, u[..., None])[..., 0]
+        dx = -_solve(N, u)
         _update(A, B, w, m, dx, l, q, lh)
         x = x + dx
-    Ninv = np.linalg.inv(N)
+    Ninv = _solve(N, None)
     sd = np.sqrt(np.abs(np.diagonal(Ninv, axis1=1, axis2=2)))
     conv = np.all(np.isfinite(x), axis=1) & (np.max(np.abs(dx) / sd, axis=1) < TOLERANCE)
     S = None

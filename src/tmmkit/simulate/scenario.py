@@ -80,8 +80,8 @@ class CameraSpec(_Section):
     undistorted, as the thesis did)."""
 
     preset: str | None = Field(None, description="Name in CAMERA_PRESETS; None: all keys given.")
-    focal_mm: float | None = Field(None, gt=0, le=1000)
-    pixel_um: float | None = Field(None, gt=0, le=100)
+    focal_mm: float | None = Field(None, ge=0.5, le=1000)
+    pixel_um: float | None = Field(None, ge=0.3, le=100)
     width_px: int | None = Field(None, ge=16, le=100_000)
     height_px: int | None = Field(None, ge=16, le=100_000)
     cx_px: float = Field(0.0, description="Principal point x from the frame centre [px].")
@@ -129,7 +129,7 @@ class SurveySpec(_Section):
 
 class TrajectorySpec(_Section):
     kind: Literal[TRAJECTORIES] = "straight"
-    length_m: float = Field(LENGTH_M, gt=0, le=10_000)
+    length_m: float = Field(LENGTH_M, ge=1, le=10_000)
     radius_m: float = Field(RADIUS_M, description="Bend radius [m] (curved): > 0 bends away from "
                             "the facade, < 0 towards it.")
     slope_deg: float = Field(0.0, ge=-30, le=30)

@@ -27,7 +27,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tmmkit.errors import InputError
 from tmmkit.simulate.scenario import Scenario
+
+MAX_PAIRS = 20_000
+"""Most pairs of frames a simulated survey may have."""
 
 
 @dataclass(frozen=True)
@@ -116,6 +120,11 @@ def camera_poses(sc: Scenario) -> Poses:
     step = (1.0 - sc.survey.overlap_pct / 100.0) * W / arc_factor(path, H)
     L = sc.trajectory.length_m
     n_pairs = max(1, round(L / step))
+    if n_pairs > MAX_PAIRS:
+        raise InputError(
+            f"survey.overlap_pct: {sc.survey.overlap_pct:g} % with a footprint of {W:.3g} m "
+            f"needs {n_pairs} frames over trajectory.length_m = {L:g} m (at most {MAX_PAIRS}); "
+            "lower the overlap or check the camera and facade.distance_m")
     spacing = L / n_pairs
     s = np.linspace(0.0, L, n_pairs + 1)
     overlap = 100.0 * (1.0 - spacing * arc_factor(path, H) / W)
