@@ -72,6 +72,7 @@ def run_cell(quality: str, scale_error: float, yaw: bool, gnss_hz: float, odo_hz
         "fixes_rmse": fixes, "seconds": seconds, "batch_white_seconds": white_seconds,
         "model": run.info["model"], "filter": run.info["filter"],
         "recommended": run.info["recommended"]["solution"],
+        "batch_correlated_states": (run.info.get("batch") or {}).get("correlated_states"),
     }
     sols = {**{k: run.solutions[k] for k in ("filtered", "smoothed", "batch")
                if k in run.solutions}, "batch_white": white}
@@ -102,7 +103,8 @@ def main() -> None:
               f"{c['fixes_rmse']:6.2f} " + " ".join(
                   f"{k} {c[k + '_rmse']:.2f} ({c[k + '_ratio']:.2f}, NEES {c[k + '_nees2d']:.1f})"
                   for k in ("filtered", "smoothed", "batch", "batch_white") if k + "_rmse" in c)
-              + f" -> {c['recommended']}", flush=True)
+              + f" -> {c['recommended']} (batch GM states: {c['batch_correlated_states']})",
+              flush=True)
     Path(a.out).write_text(json.dumps({"cells": cells}, indent=1) + "\n")
     bad = [c for c in cells if c["recommended_ratio"] > 1]
     print(f"{len(bad)} of {len(cells)} cells with the recommended solution worse than the fixes; "

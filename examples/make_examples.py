@@ -8,7 +8,12 @@ documents how they were made and remakes them).
   :mod:`tmmkit.photo.synthetic` (150 tie points of a facade with 0.4 m relief seen from 15 m,
   a 1.5 m base sideways, 0.15 px noise, 30 % wrong matches; seeds 31 and 32) in the tie point
   format of the thesis's Tab 20, pixels of a 1920 x 1080 camera with c = 1400 px. Its truth is
-  in the file's header.
+  in the file's header;
+- ``fuse/drives/``: a survey for ``tmmkit fuse batch``: two simulated drives of 60 s
+  (:mod:`tmmkit.simulate.drive`; fixes at 2 Hz, 1 m white + 1 m correlated over 10 s, odometer
+  at 10 Hz reading 2 % high, seeds 21 and 22), each a folder with ``gnss.csv``,
+  ``odometer.csv`` and ``reference.csv`` (the truth), and ``broken/``, a drive whose GNSS file
+  has a bad latitude on its first line: the batch lists it with its error and fuses the others.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ import numpy as np
 from tmmkit.data import levelling_network
 from tmmkit.photo.synthetic import add_wrong_matches, synthetic_pair
 from tmmkit.photo.tiepoints import TiePoints, write_tiepoints
+from tmmkit.simulate.drive import DriveSpec, simulate_drive
 
 HERE = Path(__file__).resolve().parent
 CAMERA = """# A 1920 x 1080 camera, c = 1400 px, principal point at the centre, no distortion.
@@ -65,7 +71,18 @@ def photo(folder: Path) -> None:
     write_tiepoints(folder / "tiepoints.txt", tp, header=header)
 
 
+def drives(folder: Path) -> None:
+    for name, seed in (("drive_1", 21), ("drive_2", 22)):
+        spec = DriveSpec(duration=60.0, gnss_rate=2.0, gnss_white=1.0, gnss_correlated=1.0,
+                         gnss_tau=10.0, odometer_rate=10.0, speed_scale_error=0.02,
+                         reference_rate=2.0, seed=seed)
+        simulate_drive(spec).write(folder / name)
+    (folder / "broken").mkdir(parents=True, exist_ok=True)
+    (folder / "broken" / "gnss.csv").write_text("time,lat,lon,h\n0.0,north,7.6784,240.0\n")
+
+
 if __name__ == "__main__":
     network(HERE / "network")
     photo(HERE / "photo")
-    print(f"wrote {HERE / 'network'} and {HERE / 'photo'}")
+    drives(HERE / "fuse" / "drives")
+    print(f"wrote {HERE / 'network'}, {HERE / 'photo'} and {HERE / 'fuse' / 'drives'}")

@@ -12,6 +12,7 @@ from tmmkit.errors import NumericalError
 from tmmkit.filters import EKF, UKF, MeasurementSequence
 from tmmkit.filters.compiled import loop_plan
 from tmmkit.motion import heading, model, position, speed, velocity, yaw_rate
+from tmmkit.motion.calibrated import Calibrated, gyro_yaw_rate, odometer_speed
 from tmmkit.motion.ctra import CTRA
 
 FIELDS = ("x", "P", "x_pred", "P_pred", "cross", "innovation", "S", "nis")
@@ -147,7 +148,10 @@ def test_runs_that_need_the_generic_loop():
     t = np.arange(5) * 1.0
     direct = [position(m)]
     assert loop_plan(EKF(m, Q), direct) is not None
-    assert loop_plan(EKF(m, Q), [position(m, (1.2, 0.3))]) is None  # lever arm: nonlinear h
+    assert loop_plan(EKF(m, Q), [position(m, (1.2, 0.3))]) is not None  # a compiled kernel
+    cv = model("cv")
+    Qcv = cv.noise(sigma_accel=0.5)
+    assert loop_plan(EKF(cv, Qcv), [position(cv, (1.2, 0.3))]) is None  # no heading state
     assert loop_plan(EKF(m, lambda x, dt: Q(x, dt)), direct) is None  # a Python noise
     assert loop_plan(EKF(PythonCTRA(), Q), direct) is None  # a Python model
     assert model("ctra").compiled_kernel is not None and PythonCTRA().compiled_kernel is None
@@ -166,3 +170,70 @@ def test_runs_that_need_the_generic_loop():
     )
     x0, P0 = np.array([0.0, 0.0, 0.1, 8.0, 0.0, 0.0]), np.diag([1.0, 1.0, 0.1, 1.0, 0.1, 0.01])
     assert_same(EKF(PythonCTRA(), Q).run(seq, x0, P0), EKF(m, Q).run(seq, x0, P0))
+
+
+def calibrated_drive(name, K=200, seed=3):
+    """A self-calibrating state (odometer scale, yaw-rate bias) measured by a GNSS antenna with
+    a lever arm, the raw odometer speed of a wheel with a left offset (z = (v - omega ll) / k),
+    the raw yaw rate (z = omega + b) and the velocity, at different rates, partly
+    simultaneous."""
+    base = model(name)
+    m = Calibrated(base, scale=True, yaw_rate_bias=True)
+    rng = np.random.default_rng(seed)
+    xb = np.array(X0[name])
+    t = np.arange(K) * 0.2
+    X = np.array([base.f(xb, tt) for tt in t])
+    k, b = 0.97, 0.004
+    lever = np.array([1.5, 0.4])
+    th = X[:, 2]
+    ant = X[:, :2] + np.column_stack([lever[0] * np.cos(th) - lever[1] * np.sin(th),
+                                      lever[0] * np.sin(th) + lever[1] * np.cos(th)])
+    w = X[:, -1]
+    streams = [
+        (position(m, lever), t[::5], ant[::5] + rng.standard_normal((K // 5, 2)), np.eye(2)),
+        (odometer_speed(m, (0.0, -0.8)), t, ((X[:, 3] + 0.8 * w) / k)[:, None]
+         + 0.05 * rng.standard_normal((K, 1)), [[0.0025]]),
+        (gyro_yaw_rate(m), t, (w + b)[:, None] + 0.005 * rng.standard_normal((K, 1)),
+         [[2.5e-5]]),
+        # a zero-velocity-like update (v cos theta, v sin theta) every 4 s
+        (velocity(m), t[::20], np.column_stack([X[::20, 3] * np.cos(th[::20]),
+                                                X[::20, 3] * np.sin(th[::20])]),
+         np.eye(2) * 0.01),
+    ]
+    x0 = np.concatenate([xb + 0.3, [1.0, 0.0]])
+    P0 = np.diag([*PRIOR_VAR[name], 0.05**2, 0.005**2])
+    return m, MeasurementSequence.from_streams(streams), x0, P0
+
+
+@pytest.mark.parametrize("name", ["ctrv", "ctra"])
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda m, q: EKF(m, q),
+        lambda m, q: UKF(m, q, huber_k=1.5),
+        lambda m, q: UKF(m, q, redraw=False, gate=0.999),
+    ],
+    ids=["ekf", "ukf-huber", "ukf-noredraw"],
+)
+def test_compiled_measurement_kernels_equal_the_generic_loop(name, make):
+    # lever arms and calibration states: the compiled kernels give the generic loop's numbers
+    m, seq, x0, P0 = calibrated_drive(name)
+    q = m.noise(**DENS[name], sigma_odometer_scale=1e-4, sigma_yaw_rate_bias=1e-4)
+    a, b = both(lambda: make(m, q), seq, x0, P0)
+    assert_same(a, b)
+    # and the states converge: scale 0.97, bias 0.004 rad/s
+    assert a.x[-1, m.index("k_odo")] == pytest.approx(0.97, abs=0.01)
+    assert a.x[-1, m.index("b_yaw")] == pytest.approx(0.004, abs=0.002)
+
+
+def test_calibrated_noise_is_the_blockdiag_of_the_random_walks():
+    # MotionModel's discretisation over the augmented state: blockdiag(base Q, q dt) exactly
+    base = model("ctra")
+    m = Calibrated(base, scale=True, yaw_rate_bias=True)
+    x = np.concatenate([np.array(X0["ctra"]), [1.0, 0.0]])
+    Q = m.process_noise(0.7, x, **DENS["ctra"], sigma_odometer_scale=1e-3,
+                        sigma_yaw_rate_bias=2e-3)
+    Qb = base.process_noise(0.7, x[:6], **DENS["ctra"])
+    np.testing.assert_allclose(Q[:6, :6], Qb, rtol=1e-14, atol=1e-300)
+    np.testing.assert_allclose(np.diag(Q)[6:], [1e-6 * 0.7, 4e-6 * 0.7], rtol=1e-14)
+    assert np.count_nonzero(Q[6:, :6]) == 0 and Q[6, 7] == 0.0

@@ -5,13 +5,11 @@ from __future__ import annotations
 
 import csv
 import json
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import pytest
 
+from dask_cluster import dask_cluster
 from tmmkit.cli.main import main
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -88,42 +86,12 @@ def test_run_prints_both_propagations(tmp_path, capsys):
     assert data["linear"]["dir_z"] > 0 and len(data["growth"]["dir_z"]) == data["n_pairs"] + 1
 
 
-def _dask_cluster(tmp_path: Path):
-    """`dask scheduler` and `dask worker` started from the command line (2 worker processes)."""
-    dask = Path(sys.executable).parent / "dask"
-    if not dask.exists():
-        pytest.skip("the dask command is not installed")
-    info = tmp_path / "scheduler.json"
-    procs = [subprocess.Popen([str(dask), "scheduler", "--scheduler-file", str(info), "--port",
-                               "0", "--dashboard-address", ":0"], stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL)]
-    t0 = time.monotonic()
-    while not info.exists() and time.monotonic() - t0 < 60:
-        time.sleep(0.2)
-    procs.append(subprocess.Popen([str(dask), "worker", "--scheduler-file", str(info),
-                                   "--nworkers", "2", "--nthreads", "1", "--no-dashboard"],
-                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-    return procs, info
-
-
 def test_same_sweep_on_a_dask_cluster_from_the_command_line(tmp_path, capsys):
     sweep = tmp_path / "sweep.toml"
     sweep.write_text(SWEEP)
-    procs, info = _dask_cluster(tmp_path)
-    try:
-        assert info.exists(), "the scheduler did not start"
-        address = json.loads(info.read_text())["address"]
-        from distributed import Client
-
-        with Client(address, timeout="60s") as client:
-            client.wait_for_workers(2, timeout=60)
+    with dask_cluster(tmp_path) as address:
         assert main(["simulate", "design", str(sweep), "--out", str(tmp_path / "dask"),
                      "--scheduler", address, "--no-progress"]) == 0
-    finally:
-        for p in reversed(procs):
-            p.terminate()
-        for p in procs:
-            p.wait(timeout=30)
     assert main(["simulate", "design", str(sweep), "--out", str(tmp_path / "local"),
                  "--workers", "1", "--no-progress"]) == 0
     capsys.readouterr()

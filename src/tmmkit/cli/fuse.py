@@ -223,8 +223,11 @@ def run_cmd(config_file, **flags):
 
 @fuse.command(
     "batch",
-    epilog="Example:\n\n\b\n  tmmkit fuse batch examples/fuse/drives.txt --out survey1\n"
-    "  tmmkit fuse batch DRIVES_FOLDER --out survey2 --scheduler tcp://127.0.0.1:8786\n",
+    epilog="Examples:\n\n\b\n"
+    "  tmmkit fuse batch examples/fuse/drives/drive_1 examples/fuse/drives/drive_2 --out survey1\n"
+    "\nThe whole folder examples/fuse/drives also holds a broken drive: it is listed with its "
+    "error (exit code 2) and the others are fused. On a Dask cluster started with `dask "
+    "scheduler` and `dask worker tcp://HOST:8786`, add --scheduler tcp://HOST:8786.\n",
 )
 @click.argument("drives", nargs=-1, required=True, type=click.Path())
 @click.option("--out", required=True, type=click.Path(file_okay=False),

@@ -3,8 +3,11 @@
 ``GaussianFilter.run`` uses it when everything of a run is built in: a motion model with
 compiled kernels (``model.compiled_kernel``), a fixed Q or the model's own ``noise(...)``, and
 measurements that are states (h = x[idx]: position without lever arm, speed, yaw rate, heading
-of the turning models; velocity of CV/ACT). Anything else (user models or noise callables, lever
-arms, subclasses that override a step) runs the generic Python loop; both evaluate the same
+of the turning models; velocity of CV/ACT) or one of the compiled measurement kernels
+(:func:`tmmkit.motion.kernels.measure_into`: positions and speeds with lever arms on the turning
+models, the odometer speed and yaw rate of a self-calibrating state). Anything else (user
+models or noise callables, lever arms on CV/ACT, subclasses that override a step) runs the
+generic Python loop; both evaluate the same
 kernels (:mod:`tmmkit.motion.kernels`, :mod:`tmmkit.filters.kernels`) in the same order, so
 their results agree to rounding (usually to the last bit), with the same statuses, repairs and
 errors (tested). Set
@@ -27,6 +30,7 @@ from tmmkit.filters.kernels import (
     copy2,
     ekf_covariance,
     gaussian_update,
+    sigma_cross_into,
     sigma_points_into,
     sqrt_into,
     ukf_predict_moments,
@@ -35,7 +39,18 @@ from tmmkit.filters.kernels import (
 )
 from tmmkit.filters.result import SKIPPED_NAN
 from tmmkit.filters.sqrt import as_c, check_sqrt
-from tmmkit.motion.kernels import discretise_into, jacobian_rows, transition_rows
+from tmmkit.motion.kernels import (
+    MEAS_DIRECT,
+    MEAS_POSITION,
+    MEAS_SPEED,
+    MEAS_VELOCITY,
+    MEAS_YAW_RATE,
+    discretise_into,
+    jacobian_rows,
+    measure_into,
+    measure_jacobian_into,
+    transition_rows,
+)
 from tmmkit.motion.noise import ProcessNoise
 
 ERR_NONFINITE_COVARIANCE = 100  # a square root of a covariance with non-finite entries
@@ -56,6 +71,9 @@ def gaussian_loop(
     valid,
     dims,
     idx,
+    mtype,
+    mpar,
+    mlev,
     angs,
     n_angs,
     gate,
@@ -80,8 +98,9 @@ def gaussian_loop(
     rep,
 ):
     """The run loop of ``GaussianFilter.run`` for an EKF (``ukf`` False) or a UKF over model
-    ``mid`` with direct measurements (model j measures the states idx[j, :dims[j]], angles at
-    angs[j, :n_angs[j]]; gate[j], huber[j] its robust limits). ``noise_mode`` 0: Q = Qm; 1: Q = discretised G = Qm at the prior.
+    ``mid`` with the measurement models j of type mtype[j] (:data:`MEAS_DIRECT`: the states
+    idx[j, :dims[j]]; else :func:`tmmkit.motion.kernels.measure_into` with mpar[j], mlev[j]),
+    angles at angs[j, :n_angs[j]]; gate[j], huber[j] their robust limits. ``noise_mode`` 0: Q = Qm; 1: Q = discretised G = Qm at the prior.
     Writes the result arrays and the square-root repairs rep[i] = (epoch, code, clipped);
     returns (error code, epoch, value, measurement model, number of repairs)."""
     n = x0.shape[0]
@@ -106,8 +125,9 @@ def gaussian_loop(
     angles = [angs[j, : n_angs[j]].copy() for j in range(J)]
     Hs = [np.zeros((dims[j], n)) for j in range(J)]
     for j in range(J):
-        for i in range(dims[j]):
-            Hs[j][i, sels[j][i]] = 1.0
+        if mtype[j] == MEAS_DIRECT:
+            for i in range(dims[j]):
+                Hs[j][i, sels[j][i]] = 1.0
     zps = [np.empty(dims[j]) for j in range(J)]
     nus = [np.empty(dims[j]) for j in range(J)]
     zks = [np.empty(dims[j]) for j in range(J)]
@@ -156,8 +176,44 @@ def gaussian_loop(
         if valid[k]:
             j = kind[k]
             m = dims[j]
+            typ = mtype[j]
             sel, zp, Pxz, HPH = sels[j], zps[j], Pxzs[j], HPHs[j]
-            if ukf and not redraw and have_sig:  # the propagated points (Wan-van der Merwe)
+            if typ != MEAS_DIRECT and ukf:  # h nonlinear: the unscented transform
+                Z = Zs[j]
+                if redraw or not have_sig:  # points redrawn from the prediction (Saerkkae)
+                    code, neg = sqrt_into(Pp, sqrt_method, S)
+                    if code == SQRT_NONFINITE:
+                        return ERR_NONFINITE_COVARIANCE, k, 0.0, -1, nrep
+                    if code != SQRT_OK:
+                        rep[nrep, 0], rep[nrep, 1], rep[nrep, 2] = k, code, neg
+                        nrep += 1
+                    sigma_points_into(xp, S, eta, X)
+                    for i in range(2 * n + 1):
+                        measure_into(typ, mpar[j], mlev[j], X[i], Z[i])
+                    unscented_measurement(Z, Wm, Wc, angles[j], zp, Dzs[j], HPH)
+                    sigma_cross_into(S, Dzs[j], eta * Wc[1], Pxz)
+                else:  # the propagated points (Wan-van der Merwe)
+                    for i in range(2 * n + 1):
+                        measure_into(typ, mpar[j], mlev[j], Y[i], Z[i])
+                    unscented_measurement(Z, Wm, Wc, angles[j], zp, Dzs[j], HPH)
+                    weighted_cross_into(D, Dzs[j], Wc, Pxz)
+            elif typ != MEAS_DIRECT:  # EKF: h and H at the prediction
+                H = Hs[j]
+                measure_into(typ, mpar[j], mlev[j], xp, zp)
+                measure_jacobian_into(typ, mpar[j], mlev[j], xp, H)
+                for i in range(n):
+                    for c in range(m):
+                        acc = 0.0
+                        for q in range(n):
+                            acc += Pp[i, q] * H[c, q]
+                        Pxz[i, c] = acc
+                for r in range(m):
+                    for c in range(m):
+                        acc = 0.0
+                        for q in range(n):
+                            acc += H[r, q] * Pxz[q, c]
+                        HPH[r, c] = acc
+            elif ukf and not redraw and have_sig:  # the propagated points (Wan-van der Merwe)
                 Z = Zs[j]
                 for i in range(2 * n + 1):
                     for c in range(m):
@@ -218,13 +274,41 @@ def gaussian_loop(
     return ERR_NONE, -1, 0.0, -1, nrep
 
 
+def measurement_descriptor(mm) -> tuple[int, tuple[int, ...]] | None:
+    """(type, state indices) of a measurement model for :func:`gaussian_loop`
+    (:data:`tmmkit.motion.kernels.MEAS_DIRECT` ...), or None when only the generic loop can
+    evaluate it (user models, a lever arm on a model without heading / speed states)."""
+    from tmmkit.motion.calibrated import BIAS, SCALE, GyroYawRate, OdometerSpeed
+    from tmmkit.motion.measurement import MeasurementModel
+
+    names = mm.motion.state_names
+    ll = float(mm.lever_arm[1])
+    if type(mm) is OdometerSpeed:
+        if "v" not in names or (ll != 0.0 and "omega" not in names):
+            return None
+        w = names.index("omega") if ll != 0.0 else -1
+        return MEAS_SPEED, (names.index("v"), w, names.index(SCALE))
+    if type(mm) is GyroYawRate:
+        return MEAS_YAW_RATE, (names.index("omega"), names.index(BIAS))
+    if type(mm) is not MeasurementModel:
+        return None
+    if mm.linear_index is not None:
+        return MEAS_DIRECT, ()
+    if mm.kind == "position" and {"x", "y", "theta"} <= set(names):
+        return MEAS_POSITION, (names.index("x"), names.index("y"), names.index("theta"))
+    if mm.kind == "speed" and "v" in names and "omega" in names:
+        return MEAS_SPEED, (names.index("v"), names.index("omega"), -1)
+    if mm.kind == "velocity" and {"v", "theta"} <= set(names):
+        return MEAS_VELOCITY, (names.index("v"), names.index("theta"))
+    return None
+
+
 def loop_plan(filt, models) -> dict | None:
     """The arguments of :func:`gaussian_loop` that describe ``filt`` and the measurement
     models of a run, or None when the run needs the generic Python loop."""
     from tmmkit.filters.ekf import EKF
     from tmmkit.filters.gaussian import GaussianFilter
     from tmmkit.filters.ukf import UKF
-    from tmmkit.motion.measurement import MeasurementModel
 
     if not getattr(filt, "compiled", False):
         return None
@@ -258,12 +342,19 @@ def loop_plan(filt, models) -> dict | None:
     angs = np.zeros((J, mmax), dtype=np.int64)
     n_angs = np.zeros(J, dtype=np.int64)
     gate, huber = np.empty(J), np.empty(J)
+    mtype = np.zeros(J, dtype=np.int64)
+    mpar = np.full((J, 3), -1, dtype=np.int64)
+    mlev = np.zeros((J, 2))
     for j, mm in enumerate(models):
-        if type(mm) is not MeasurementModel or mm.linear_index is None:
+        desc = measurement_descriptor(mm)
+        if desc is None:
             return None
-        sel = np.arange(n)[mm.linear_index]
+        mtype[j], par = desc
+        mpar[j, : len(par)] = par
+        mlev[j] = mm.lever_arm
         dims[j] = mm.dim
-        idx[j, : mm.dim] = sel
+        if mtype[j] == MEAS_DIRECT:
+            idx[j, : mm.dim] = np.arange(n)[mm.linear_index]
         n_angs[j] = mm.angle_index.size
         angs[j, : n_angs[j]] = mm.angle_index
         gate[j], huber[j] = filt.robust_limits(mm)
@@ -274,6 +365,9 @@ def loop_plan(filt, models) -> dict | None:
         mid=mid,
         dims=dims,
         idx=idx,
+        mtype=mtype,
+        mpar=mpar,
+        mlev=mlev,
         angs=angs,
         n_angs=n_angs,
         gate=gate,
@@ -309,6 +403,9 @@ def run_loop(plan: dict, seq, models, x0, P0, t0: float, out: dict) -> list[tupl
         np.ascontiguousarray(seq.valid, dtype=np.bool_),
         plan["dims"],
         plan["idx"],
+        plan["mtype"],
+        plan["mpar"],
+        plan["mlev"],
         plan["angs"],
         plan["n_angs"],
         plan["gate"],

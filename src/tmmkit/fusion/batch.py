@@ -48,6 +48,7 @@ from tmmkit.fusion.config import (
     DEFAULT_SIGMA_YAW_RATE,
     FusionConfig,
 )
+from tmmkit.fusion.consistency import lag1_correlation, variance_inflation
 from tmmkit.fusion.graph import HEADING_PRIOR, BorderedBanded, Rows
 from tmmkit.fusion.inputs import FusionInputs
 from tmmkit.fusion.tight import (
@@ -147,11 +148,19 @@ class BatchResult:
             "redundancy": self.redundancy,
             "share_downweighted": float(np.mean(self.weights < 0.5)),
             "correlated_states": self.correlated_states,
+            "variance_inflation": self.variance_inflation(),
             "fix_error_structure": {
                 k: v for k, v in (self.extras.get("fix_error_structure") or {}).items()
                 if k in ("sigma_white", "sigma_correlated", "tau", "significant")
             },
         }
+
+    def variance_inflation(self) -> float:
+        """The AR(1) variance factor of the standardised fix residuals (outliers left out):
+        how much the solution's own variances understate its error if its residuals are
+        correlated (:func:`tmmkit.fusion.consistency.variance_inflation`)."""
+        r = np.where((self.weights >= 0.5)[:, None], self.residuals, np.nan)
+        return variance_inflation(lag1_correlation(r))
 
     @property
     def correlated_states(self) -> bool:
@@ -584,10 +593,5 @@ def batch_from_config(
         correlated=cfg.batch_correlated,
     )
     settings = replace(settings, **overrides)
-    return batch_adjustment(
-        fixes,
-        odo,
-        settings=settings,
-        **calibration_and_levers(cfg, cal),
-        start=start,
-    )
+    return batch_adjustment(fixes, odo, settings=settings, **calibration_and_levers(cfg, cal),
+                            start=start)

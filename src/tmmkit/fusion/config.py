@@ -93,7 +93,8 @@ class FusionConfig(BaseModel):
     batch_correlated: bool = Field(
         True,
         description="Batch adjustment: estimate the fixes' time-correlated error and carry it "
-        "as Gauss-Markov states where it is significant (docs/fusion.md).",
+        "as Gauss-Markov states where it is significant (docs/fusion.md: chosen on simulated "
+        "drives; the Berlin drive is better without, 5.90 against 9.17 m).",
     )
     tight: bool | None = Field(
         None,

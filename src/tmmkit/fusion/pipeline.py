@@ -672,8 +672,7 @@ def whiteness_inflation(consistency: dict, batch=None, tight=None) -> dict[str, 
     if g is not None:
         out["filtered"] = out["smoothed"] = g["variance_inflation"]
     if batch is not None:
-        r = np.where((batch.weights >= 0.5)[:, None], batch.residuals, np.nan)
-        out["batch"] = variance_inflation(lag1_correlation(r))
+        out["batch"] = batch.variance_inflation()
     if tight is not None:
         r = np.where(tight.residuals != 0.0, tight.residuals, np.nan)
         out["tight"] = variance_inflation(lag1_correlation(r))

@@ -25,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from tmmkit.errors import InputError
+from tmmkit.motion import kernels
 from tmmkit.motion.base import MotionModel
 from tmmkit.motion.measurement import MeasurementModel
 
@@ -58,6 +59,7 @@ class Calibrated(MotionModel):
             (DENSITY[s], nb + i) for i, s in enumerate(extra)
         )
         self.common_known = base.common_known
+        self.linear = base.linear
 
     @property
     def base_dim(self) -> int:
@@ -69,13 +71,25 @@ class Calibrated(MotionModel):
         return self.state_names.index(name)
 
     # -- dynamics -------------------------------------------------------------------------------
+    @property
+    def compiled_kernel(self) -> int | None:
+        """The base model's compiled kernels: they leave the appended states unchanged
+        (:mod:`tmmkit.motion.kernels`), so the compiled filter loops run this model too."""
+        return self.base.compiled_kernel
+
     def f(self, x, dt):
+        kid = self.compiled_kernel
+        if kid is not None:
+            return kernels.apply_f(kid, self.dim, x, dt)
         x = np.asarray(x, dtype=float)
         out = x.copy()
         out[..., : self.base_dim] = self.base.f(x[..., : self.base_dim], dt)
         return out
 
     def jacobian(self, x, dt):
+        kid = self.compiled_kernel
+        if kid is not None:
+            return kernels.apply_jacobian(kid, self.dim, x, dt)
         x = np.asarray(x, dtype=float)
         nb, n = self.base_dim, self.dim
         J = np.zeros((*x.shape[:-1], n, n))
@@ -90,24 +104,8 @@ class Calibrated(MotionModel):
         d[..., : self.base_dim] = self.base.derivative(x[..., : self.base_dim])
         return d
 
-    # -- process noise: blockdiag(base Q, random walks) -------------------------------------------
-    def _split(self, densities: dict) -> tuple[dict, np.ndarray]:
-        """(the base model's densities, the random walks' q = sigma^2) from named densities,
-        checked as every model's (:meth:`MotionModel.spectral_densities`: unknown, missing or
-        negative names are errors)."""
-        Qc = np.diag(self.spectral_densities(**densities))
-        nb = len(self.base.noise_channels)
-        base = {k: v for k, v in densities.items() if k not in DENSITY.values()}
-        return base, Qc[nb:]
-
-    def process_noise(self, dt: float, x=None, **densities: float) -> np.ndarray:
-        base, q = self._split(densities)
-        xb = None if x is None else self.check_state(x)[..., : self.base_dim]
-        return _blockdiag(self.base.process_noise(dt, xb, **base), q * float(dt))
-
-    def noise(self, **densities: float):
-        base, q = self._split(densities)
-        return CalibratedNoise(self, self.base.noise(**base), q)
+    # process noise: MotionModel's, Q = int Phi G Phi' with the random walks as channels of
+    # their own states (Phi is identity there): blockdiag(base Q, q dt) to rounding
 
     # -- conversions ----------------------------------------------------------------------------
     def to_common(self, x):
@@ -130,31 +128,6 @@ class Calibrated(MotionModel):
         J = np.zeros((*Jb.shape[:-2], self.dim, Jb.shape[-1]))
         J[..., : self.base_dim, :] = Jb
         return J
-
-
-class CalibratedNoise:
-    """Q(x, dt) of a :class:`Calibrated` model: the base model's Q of x[:n_b] and the random
-    walks' q dt on the diagonal."""
-
-    def __init__(self, model: Calibrated, base_noise, q: np.ndarray):
-        self.model = model
-        self.base_noise = base_noise
-        self.q = np.asarray(q, dtype=float)
-
-    def __call__(self, x: np.ndarray, dt: float) -> np.ndarray:
-        xb = np.ascontiguousarray(np.asarray(x, dtype=float)[: self.model.base_dim])
-        return _blockdiag(self.base_noise(xb, dt), self.q * float(dt))
-
-    def __repr__(self) -> str:
-        return f"CalibratedNoise({self.model.name}, random walks {self.q.tolist()})"
-
-
-def _blockdiag(Qb: np.ndarray, tail: np.ndarray) -> np.ndarray:
-    nb = Qb.shape[-1]
-    Q = np.zeros((nb + tail.size, nb + tail.size))
-    Q[:nb, :nb] = Qb
-    Q[np.arange(nb, nb + tail.size), np.arange(nb, nb + tail.size)] = tail
-    return Q
 
 
 class _CalibratedSensor(MeasurementModel):

@@ -12,6 +12,16 @@ a scalar or an array broadcasting against ``x[..., 0]``) are :func:`apply_f` /
 per model (:data:`F_ROWS`, :data:`JACOBIAN_ROWS`, :func:`discretise_model`), so that a command
 compiles only the models it uses; the compiled filter loops use the dispatching ones.
 
+Every kernel leaves states beyond the model's own unchanged (f copies them, the Jacobian has
+identity rows there), so that a model augmented with constant or random-walk states
+(:class:`tmmkit.motion.calibrated.Calibrated`) runs on the same kernels.
+
+The measurement kernels at the end (:func:`measure_into`, :func:`measure_jacobian_into`) are
+the compiled form of the measurement models the compiled filter loops take besides direct
+state measurements: a position with a lever arm, a speed with a lever arm and / or an odometer
+scale state, a yaw rate with a bias state (the equations of :mod:`tmmkit.motion.measurement`
+and :mod:`tmmkit.motion.calibrated`).
+
 Turning models: x+ + i y+ = x + i y + exp(i theta) (v T E_0(wT) + a T^2 E_1(wT)) with the phase
 integrals of :mod:`tmmkit.motion.special`, branch free through w = 0.
 """
@@ -50,7 +60,7 @@ def cv_f(x, dt, out):
 @jit(inline="always")
 def cv_jacobian(x, dt, J):
     J[:, :] = 0.0
-    for i in range(4):
+    for i in range(J.shape[0]):  # identity also on states appended to the model's (calibration)
         J[i, i] = 1.0
     J[0, 1] = dt
     J[2, 3] = dt
@@ -442,3 +452,64 @@ def discretise_model(mid: int, x, dt: float, G, Q) -> None:
     """:func:`discretise_into` of model ``mid`` for calls from Python: compiles only that model
     (x, G, Q C-contiguous float arrays, dt a float)."""
     DISCRETISE[mid](x, dt, G, Q)
+
+
+# -- measurements of the compiled filter loops ---------------------------------------------------
+MEAS_DIRECT, MEAS_POSITION, MEAS_SPEED, MEAS_YAW_RATE, MEAS_VELOCITY = 0, 1, 2, 3, 4
+"""Measurement types: z = x[idx]; the position of an antenna at lever arm (lf, ll) with
+p = (i_x, i_y, i_theta); the speed (x[i_v] - ll x[i_omega]) / x[i_k] of a wheel at left offset
+ll (i_omega < 0: no lever term; i_k < 0: no scale state) with p = (i_v, i_omega, i_k); the
+yaw rate x[i_omega] + x[i_b] with p = (i_omega, i_b); the velocity (v cos theta, v sin theta)
+with p = (i_v, i_theta)."""
+
+
+@jit(inline="always")
+def measure_into(typ, p, lev, x, out):
+    """h(x) of a measurement of type ``typ`` (MEAS_*, not MEAS_DIRECT) into out (m,)."""
+    if typ == MEAS_POSITION:
+        lf, ll = lev[0], lev[1]
+        c, s = math.cos(x[p[2]]), math.sin(x[p[2]])
+        out[0] = x[p[0]] + lf * c - ll * s
+        out[1] = x[p[1]] + lf * s + ll * c
+    elif typ == MEAS_SPEED:
+        v = x[p[0]]
+        if p[1] >= 0:
+            v = v - lev[1] * x[p[1]]
+        out[0] = v / x[p[2]] if p[2] >= 0 else v
+    elif typ == MEAS_VELOCITY:
+        v, th = x[p[0]], x[p[1]]
+        out[0] = v * math.cos(th)
+        out[1] = v * math.sin(th)
+    else:
+        out[0] = x[p[0]] + x[p[1]]
+
+
+@jit(inline="always")
+def measure_jacobian_into(typ, p, lev, x, H):
+    """dh/dx (m, n) of a measurement of type ``typ`` at x into H."""
+    H[:, :] = 0.0
+    if typ == MEAS_POSITION:
+        lf, ll = lev[0], lev[1]
+        c, s = math.cos(x[p[2]]), math.sin(x[p[2]])
+        H[0, p[0]] = 1.0
+        H[1, p[1]] = 1.0
+        H[0, p[2]] = -lf * s - ll * c
+        H[1, p[2]] = lf * c - ll * s
+    elif typ == MEAS_SPEED:
+        v = x[p[0]]
+        if p[1] >= 0:
+            v = v - lev[1] * x[p[1]]
+        k = x[p[2]] if p[2] >= 0 else 1.0
+        H[0, p[0]] = 1.0 / k
+        if p[1] >= 0:
+            H[0, p[1]] = -lev[1] / k
+        if p[2] >= 0:
+            H[0, p[2]] = -v / (k * k)
+    elif typ == MEAS_VELOCITY:
+        v, th = x[p[0]], x[p[1]]
+        c, s = math.cos(th), math.sin(th)
+        H[0, p[1]], H[0, p[0]] = -v * s, c
+        H[1, p[1]], H[1, p[0]] = v * c, s
+    else:
+        H[0, p[0]] = 1.0
+        H[0, p[1]] = 1.0
