@@ -20,6 +20,7 @@ FORBIDDEN = {
     "frames": ("filters", "gnss", "fusion", "photo", "imagery", "simulate", "report", "cli"),
     "motion": ("filters", "gnss", "fusion", "photo", "imagery", "simulate", "report", "cli"),
     "filters": ("gnss", "fusion", "photo", "imagery", "simulate", "report", "cli"),
+    "imagery": ("fusion", "report", "cli", "simulate", "filters", "motion", "gnss"),
     "report": ("fusion", "cli"),
     "simulate": ("fusion", "report", "cli"),
 }
