@@ -8,7 +8,12 @@ documents how they were made and remakes them).
   :mod:`tmmkit.photo.synthetic` (150 tie points of a facade with 0.4 m relief seen from 15 m,
   a 1.5 m base sideways, 0.15 px noise, 30 % wrong matches; seeds 31 and 32) in the tie point
   format of the thesis's Tab 20, pixels of a 1920 x 1080 camera with c = 1400 px. Its truth is
-  in the file's header.
+  in the file's header;
+- ``imagery/facade.avi``, ``camera.toml``, ``calib.txt``: a short synthetic video (14 frames,
+  Motion-JPEG, quality 80) of a textured facade filmed sideways from 10 m with a 3-frame stop
+  (:mod:`tmmkit.imagery.synthetic`, seed 0), its camera file, and the same camera written in
+  KITTI's calib.txt layout (made-up rows, not KITTI data) for ``tmmkit imagery
+  camera-from-kitti``.
 """
 
 from __future__ import annotations
@@ -65,7 +70,23 @@ def photo(folder: Path) -> None:
     write_tiepoints(folder / "tiepoints.txt", tp, header=header)
 
 
+def imagery(folder: Path) -> None:
+    from tmmkit.imagery.synthetic import facade_sequence, write_video
+    from tmmkit.photo.camera import camera_toml
+
+    folder.mkdir(parents=True, exist_ok=True)
+    seq = facade_sequence(14, step_m=0.5, stop=(6, 3))
+    write_video(folder / "facade.avi", seq, seed=0, quality=80)
+    (folder / "camera.toml").write_text(camera_toml(
+        seq.camera, "the synthetic facade video (tmmkit.imagery.synthetic): no distortion"))
+    c = seq.camera
+    rows = [f"P{k}: {c.focal_px:.6e} 0 {c.cx:.6e} {-0.5 * k * c.focal_px:.6e} 0 "
+            f"{c.focal_px:.6e} {c.cy:.6e} 0 0 0 1 0" for k in range(4)]
+    (folder / "calib.txt").write_text("\n".join(rows) + "\n")
+
+
 if __name__ == "__main__":
     network(HERE / "network")
     photo(HERE / "photo")
-    print(f"wrote {HERE / 'network'} and {HERE / 'photo'}")
+    imagery(HERE / "imagery")
+    print(f"wrote {HERE / 'network'}, {HERE / 'photo'} and {HERE / 'imagery'}")

@@ -29,6 +29,12 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "Fuse GNSS and odometer into a trajectory, evaluate it, write GIS files and a report.",
     ),
     "odometer": ("tmmkit.cli.fuse", "odometer", "Odometer tools."),
+    "imagery": (
+        "tmmkit.cli.imagery",
+        "imagery",
+        "Image pipeline: frames of a video or folder, selection for an overlap, tie points, "
+        "chained relative orientations, triplet loop closures.",
+    ),
     "photo": (
         "tmmkit.cli.photo",
         "photo",

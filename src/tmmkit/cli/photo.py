@@ -20,7 +20,8 @@ def photo() -> None:
     """Photogrammetry: relative orientation by coplanarity and Gauss-Helmert, tie point cleaning."""
 
 
-def _load_camera(path: str):
+def load_camera(path: str):
+    """A camera file: an OpenCV calibration (.yaml, .yml, .xml, .json) or tmmkit TOML."""
     if path.lower().endswith((".yaml", ".yml", ".xml", ".json")):
         return read_opencv_calibration(path)
     return read_camera_toml(path)
@@ -122,7 +123,7 @@ def relor(
     (xi, eta, -c) of frame 2 into the frame of image 1 (x right, y up, z towards the viewer);
     b = (bx, by, bz) is the base in that frame; angles in degrees.
     """
-    cam = _load_camera(camera_file)
+    cam = load_camera(camera_file)
     tp = read_tiepoints(tiepoints)
     n_file = len(tp)
     if max_sigma is not None:
@@ -253,7 +254,7 @@ def camera(example: bool, camera_file: str | None) -> None:
     if example or camera_file is None:
         click.echo(EXAMPLE_TOML, nl=False)
         return
-    cam = _load_camera(camera_file)
+    cam = load_camera(camera_file)
     click.echo(
         f"{camera_file}: {cam.width} x {cam.height} px, c = {cam.focal_px} px "
         f"(fy {cam.focal_y_px}), principal point ({cam.cx}, {cam.cy}) px, model {cam.model}"

@@ -26,7 +26,6 @@ moved into place only when every one is complete: a failure leaves nothing half-
 from __future__ import annotations
 
 import csv
-import json
 import math
 import os
 import shutil
@@ -37,7 +36,8 @@ import numpy as np
 
 from tmmkit.frames.rotations import opk_from_matrix
 from tmmkit.imagery.sequence import PairResult, SequenceResult
-from tmmkit.io.atomic import make_folder
+from tmmkit.io.atomic import make_folder, write_json
+from tmmkit.photo.camera import camera_toml
 from tmmkit.photo.tiepoints import TiePoints, write_tiepoints
 
 RO_COLUMNS = ("frame1", "frame2", "time1", "time2", "omega", "phi", "kappa", "bx", "by", "bz",
@@ -83,14 +83,6 @@ def orientation_row(p: PairResult) -> dict:
     return row
 
 
-def camera_toml(cam) -> str:
-    """A camera file of the distortion-free camera of the undistorted frames."""
-    return ("# the undistorted frames of tmmkit imagery sequence (no distortion)\n[camera]\n"
-            f"width = {cam.width}\nheight = {cam.height}\nfocal_px = {cam.focal_px!r}\n"
-            f"focal_y_px = {cam.focal_y_px!r}\ncx = {cam.cx!r}\ncy = {cam.cy!r}\n"
-            'model = "brown"\n')
-
-
 def summary(res: SequenceResult) -> dict:
     """The summary.json content."""
     ov = [p.link.overlap for p in res.pairs if p.link is not None]
@@ -134,7 +126,8 @@ def write_outputs(res: SequenceResult, out_dir: str | Path, *, match_images: boo
             write_tiepoints(stage / "tiepoints" / f"{pair_stem(p)}.txt", tp, header=(
                 f"tie points {p.frame1} -> {p.frame2}: pixels of the undistorted frames "
                 "(camera_undistorted.toml), sigmas from the keypoint sizes [px]"))
-        (stage / "camera_undistorted.toml").write_text(camera_toml(res.ideal))
+        (stage / "camera_undistorted.toml").write_text(camera_toml(
+            res.ideal, "the undistorted frames of tmmkit imagery sequence (no distortion)"))
         times = {n: t for n, t, _ in res.frames}
         gnss = {n: p for n, _, p in res.frames}
         rows = []
@@ -166,7 +159,7 @@ def write_outputs(res: SequenceResult, out_dir: str | Path, *, match_images: boo
                                           "gnss_u"),
                    [{"frame": n, "time": t, "status": res.status.get(n, ""), "gnss_e": g[0],
                      "gnss_n": g[1], "gnss_u": g[2]} for n, t, g in res.frames])
-        (stage / "summary.json").write_text(json.dumps(_clean(summary(res)), indent=2) + "\n")
+        write_json(stage / "summary.json", summary(res))
         if match_images:
             (stage / "matches").mkdir()
             for k, p in enumerate(res.pairs):
@@ -176,16 +169,6 @@ def write_outputs(res: SequenceResult, out_dir: str | Path, *, match_images: boo
     finally:
         shutil.rmtree(stage, ignore_errors=True)
     return out
-
-
-def _clean(v):
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, dict):
-        return {k: _clean(x) for k, x in v.items()}
-    if isinstance(v, list | tuple):
-        return [_clean(x) for x in v]
-    return v
 
 
 def _move_into(stage: Path, out: Path) -> None:
@@ -204,13 +187,13 @@ def draw_matches(path: Path, img1: np.ndarray | None, img2: np.ndarray | None,
 
     if img1 is None or img2 is None:
         return
-    h, w = img1.shape
+    w = img1.shape[1]
     canvas = cv2.cvtColor(np.hstack([img1, img2]), cv2.COLOR_GRAY2BGR)
     inl = p.cleaning.inliers if p.cleaning is not None else np.zeros(len(p.matches), bool)
     for a, b, ok in zip(p.matches.uv1, p.matches.uv2, inl, strict=True):
         colour = (0, 200, 0) if ok else (0, 0, 255)
-        pa = (int(round(a[0])), int(round(a[1])))
-        pb = (int(round(b[0] + w)), int(round(b[1])))
+        pa = (round(float(a[0])), round(float(a[1])))
+        pb = (round(float(b[0]) + w), round(float(b[1])))
         cv2.line(canvas, pa, pb, colour, 1, cv2.LINE_AA)
     if not cv2.imwrite(str(path), canvas):
         raise OSError(f"cannot write {path}")

@@ -16,7 +16,7 @@ lower bound where parts of the frames have no texture.
 Selection (one pass over the frames, at most one pending candidate):
 
 - a frame is a repeated frame of a stop and dropped when the GNSS track moved less than
-  ``stop_m`` [m] since the last kept frame, or, from the images, when the median displacement
+  ``stop_m`` [m] since the last kept frame or the pending candidate, or, from the images, when the median displacement
   of its matched keypoints against the last kept frame is below ``stop_px`` [px], or differs by
   less than ``stop_px`` from the pending candidate's (the frame has not moved since the
   pending one: the same reference, no further matching);
@@ -146,7 +146,7 @@ def select_frames(candidates: Iterable, compare: Callable[[object, object], Link
             continue
         for _ in range(2):  # against the last kept frame, again after keeping a pending one
             stop, dist = stop_by_track(kept[-1], c)
-            if stop:
+            if stop or (pending is not None and stop_by_track(pending[0], c)[0]):
                 status[name(c)] = "stop (track)"
                 break
             link = compare(kept[-1], c)

@@ -36,6 +36,8 @@ PX_PER_M = 60.0
 """Texture resolution [px/m] (1.5 texture pixels per image pixel at DISTANCE_M)."""
 NOISE = 2.0
 """Sensor noise [grey levels, 1 sigma]."""
+JPEG_QUALITY = 90
+"""Motion-JPEG quality of the rendered video (0-100)."""
 
 
 @dataclass
@@ -130,7 +132,8 @@ def render(seq: SyntheticSequence, texture: np.ndarray, k: int, rng: np.random.G
     return np.clip(noisy, 0, 255).astype(np.uint8)
 
 
-def write_video(path: str | Path, seq: SyntheticSequence, *, seed: int = 0) -> Path:
+def write_video(path: str | Path, seq: SyntheticSequence, *, seed: int = 0,
+                quality: int = JPEG_QUALITY) -> Path:
     """Render the sequence into a Motion-JPEG AVI (written atomically; the temporary name keeps
     the suffix, which OpenCV needs to choose the container)."""
     import cv2
@@ -143,6 +146,7 @@ def write_video(path: str | Path, seq: SyntheticSequence, *, seed: int = 0) -> P
                             (seq.camera.width, seq.camera.height), isColor=False)
         if not w.isOpened():
             raise InputError(f"{path}: OpenCV cannot write a Motion-JPEG video here")
+        w.set(cv2.VIDEOWRITER_PROP_QUALITY, quality)
         for k in range(len(seq.C)):
             w.write(render(seq, tex, k, rng))
         w.release()

@@ -255,6 +255,20 @@ def _points(a: np.ndarray) -> np.ndarray:
     return a
 
 
+def camera_toml(cam: Camera, comment: str = "") -> str:
+    """The TOML camera file of ``cam`` (read back by :func:`read_camera_toml` to the same
+    camera; ``comment`` becomes the first line)."""
+    out = [f"# {c}" for c in comment.splitlines()] + [
+        "[camera]", f"width = {cam.width}", f"height = {cam.height}",
+        f"focal_px = {cam.focal_px!r}", f"focal_y_px = {cam.focal_y_px!r}", f"cx = {cam.cx!r}",
+        f"cy = {cam.cy!r}", f'model = "{cam.model}"']
+    if cam.pixel_size_mm:
+        out.append(f"pixel_size_mm = {cam.pixel_size_mm!r}")
+    if cam.has_distortion:
+        out += ["", "[camera.distortion]", *(f"{k} = {v!r}" for k, v in cam.dist.items())]
+    return "\n".join(out) + "\n"
+
+
 # ---- readers -------------------------------------------------------------------------------
 def read_camera_toml(path: str | Path) -> Camera:
     """Read a camera file (see :data:`EXAMPLE_TOML`); errors name the missing or bad field."""
