@@ -25,3 +25,13 @@ def shared_data() -> Path:
             "(set TMMKIT_SHARED_DATA to the shared/data folder)"
         )
     return d
+
+
+@pytest.fixture
+def kitti(shared_data) -> Path:
+    """The KITTI odometry sample kitti-odometry-seq1 (51 frames, calib.txt, poses.txt; KITTI,
+    Geiger et al., CC BY-NC-SA 3.0: it stays in the shared folder)."""
+    d = shared_data / "kitti-odometry-seq1"
+    if not d.is_dir():
+        pytest.skip(f"KITTI sample not found at {d} (shared data: set TMMKIT_SHARED_DATA)")
+    return d

@@ -17,14 +17,6 @@ their reference-free loop closures stay at 0.004-0.008 deg as elsewhere: the ref
 the images, looks off there; benchmarks/results/imagery_kitti.json.)"""
 
 
-@pytest.fixture
-def kitti(shared_data):
-    d = shared_data / "kitti-odometry-seq1"
-    if not d.is_dir():
-        pytest.skip(f"KITTI sample not found at {d} (shared data: set TMMKIT_SHARED_DATA)")
-    return d
-
-
 def _errors(res, poses):
     rot, direc = [], []
     for p in res.pairs:

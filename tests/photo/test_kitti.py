@@ -5,7 +5,6 @@ route on the same points."""
 
 import cv2
 import numpy as np
-import pytest
 
 from tmmkit.frames.rotations import rotation_angle
 from tmmkit.photo.approx import opencv_to_photo
@@ -13,14 +12,6 @@ from tmmkit.photo.cleaning import clean_tiepoints
 from tmmkit.photo.matching import match_images
 
 S = np.diag([1.0, -1.0, -1.0])
-
-
-@pytest.fixture
-def kitti(shared_data):
-    d = shared_data / "kitti-odometry-seq1"
-    if not d.is_dir():
-        pytest.skip(f"KITTI sample not found at {d} (shared data: set TMMKIT_SHARED_DATA)")
-    return d
 
 
 def test_kitti_pairs_rotation_against_poses(kitti):
