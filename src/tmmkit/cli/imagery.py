@@ -22,8 +22,7 @@ SEQUENCE_EXAMPLE = ("tmmkit imagery sequence examples/imagery/facade.avi --camer
 
 @click.group(epilog=f"Example: {SEQUENCE_EXAMPLE} --match-images")
 def imagery() -> None:
-    """Image pipeline: frames of a video or folder, selection for an overlap, tie points,
-    chained relative orientations, triplet loop closures."""
+    """Image pipeline: from video or images to tie points, chained orientations, loop closures."""
 
 
 class Overlap(click.ParamType):

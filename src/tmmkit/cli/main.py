@@ -32,8 +32,7 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "imagery": (
         "tmmkit.cli.imagery",
         "imagery",
-        "Image pipeline: frames of a video or folder, selection for an overlap, tie points, "
-        "chained relative orientations, triplet loop closures.",
+        "Image pipeline: from video or images to tie points, chained orientations, loop closures.",
     ),
     "photo": (
         "tmmkit.cli.photo",
