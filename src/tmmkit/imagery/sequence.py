@@ -17,7 +17,8 @@ positions [m]) when both have one; else transferred from the previous pair throu
 tie points (the keypoints of the shared frame that are inliers of both pairs): a point's
 distance from the shared camera is the same in both models, so
 s_B = |b_B| f_A median(|R_A' (X_A - b_A)| / |X_B|), f_A = s_A / |b_A|, X the model points of
-the forward intersection; the first pair without GNSS has s = 1 (model units). A pair that
+the forward intersection (with fewer than ``MIN_COMMON`` common points the previous pair's
+factor f_A is kept); the first pair without GNSS has s = 1 (model units). A pair that
 cannot be oriented ends a segment of the chain: the next frame starts a new one at the origin.
 
 Triplet check (reference-free): for kept frames i, i+1, i+2 the pair (i, i+2) is matched and
@@ -197,9 +198,9 @@ def transfer_scale(A: PairResult, B: PairResult, f_A: float) -> float | None:
     _, pa, pb = np.intersect1d(A.matches.index2[ia], B.matches.index1[ib], return_indices=True)
     if len(pa) < MIN_COMMON:
         return None
-    roa, rob = ca.orientation, cb.orientation
-    XA = _model_points(roa, A, ca)[ia[pa]]
-    XB = _model_points(rob, B, cb)[ib[pb]]
+    roa = ca.orientation
+    XA = _model_points(ca)[ia[pa]]
+    XB = _model_points(cb)[ib[pb]]
     dA = np.linalg.norm((XA - roa.b) @ roa.R, axis=1)  # R' (X - b), row-wise
     dB = np.linalg.norm(XB, axis=1)
     ok = (dB > 0) & np.isfinite(dA) & np.isfinite(dB)
@@ -215,10 +216,10 @@ def _in_front_all(c: Cleaning) -> np.ndarray:
     return out
 
 
-def _model_points(ro, pair: PairResult, c: Cleaning) -> np.ndarray:
+def _model_points(c: Cleaning) -> np.ndarray:
     """Model points (n, 3) of all tie points (NaN for outliers) from the final adjustment."""
     X = np.full((len(c.inliers), 3), np.nan)
-    X[np.flatnonzero(c.inliers)] = ro.model_points
+    X[np.flatnonzero(c.inliers)] = c.orientation.model_points
     return X
 
 
@@ -238,14 +239,11 @@ def chain(kept: list[Candidate], pairs: list[PairResult]) -> list[Pose]:
         d = float(np.linalg.norm(b.position - a.position))
         if np.isfinite(d):
             s, src = d, "gnss"
+        elif prev is None:  # a segment's first pair without GNSS: the model unit
+            s, src = 1.0, "unit"
         else:
-            f = transfer_scale(prev, p, f_prev) if prev is not None else None
-            if f is not None:
-                s, src = f * nb, "images"
-            elif prev is not None:
-                s, src = f_prev * nb, "unit" if f_prev is None else "images (no common points)"
-            else:
-                s, src = 1.0, "unit"
+            f = transfer_scale(prev, p, f_prev)
+            s, src = (f * nb, "images") if f is not None else (f_prev * nb, "previous pair")
         pa = poses[-1]
         poses.append(Pose(b.name, b.frame.time, seg, pa.M @ ro.R, pa.C + s * (pa.M @ ro.b) / nb,
                           s, src))
