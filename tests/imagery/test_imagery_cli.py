@@ -108,6 +108,21 @@ def test_bad_input_names_the_file_and_writes_nothing(facade_video, camera_file, 
     assert "--overlap" in _err(capsys)
 
 
+def test_no_pair_oriented_is_numerical_trouble(camera_file, tmp_path, capsys):
+    # two textureless moving frames: no tie points, exit 3, nothing written
+    folder = tmp_path / "flat"
+    folder.mkdir()
+    for k in range(2):
+        img = np.full((320, 480), 100, np.uint8)
+        cv2.circle(img, (100 + 40 * k, 160), 30, 200, -1)
+        cv2.imwrite(str(folder / f"{k}.png"), img)
+    out = tmp_path / "out"
+    assert main(["imagery", "sequence", str(folder), "--camera", str(camera_file), "--out",
+                 str(out)]) == 3
+    assert "none of the 1 pairs could be oriented (0.png -> 1.png: only" in _err(capsys)
+    assert not out.exists()
+
+
 def test_track_not_covering_the_video_warns(facade_video, camera_file, gnss_writer, tmp_path,
                                             capsys):
     path, seq = facade_video

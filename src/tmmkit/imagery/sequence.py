@@ -358,6 +358,9 @@ def run_sequence(
                              link))
         timing["estimation"] += time.perf_counter() - t0
         report("pairs", k + 1, len(sel.links))
+    if not any(p.ok for p in pairs):
+        raise NumericalError(f"{source}: none of the {len(pairs)} pairs could be oriented "
+                             f"({pairs[0].frame1} -> {pairs[0].frame2}: {pairs[0].note})")
     trips = []
     if triplets:
         for k in range(len(kept) - 2):
