@@ -67,6 +67,13 @@ def test_sequence_files_and_relative_scale(facade_video, camera_file, tmp_path, 
     assert not list(out.glob(".staging-*"))
 
 
+def test_frame_tokens_of_file_names():
+    from tmmkit.imagery.output import frame_token
+
+    assert frame_token("000001.png") == "000001" and frame_token("a b.JPG") == "a_b"
+    assert frame_token("my.video_000012") == "my.video_000012"  # a video's frame: no suffix
+
+
 def _err(capsys) -> str:
     err = capsys.readouterr().err.strip()
     assert "Traceback" not in err and len(err.splitlines()) == 1, err

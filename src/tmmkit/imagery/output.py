@@ -2,6 +2,7 @@
 moved into place only when every one is complete: a failure leaves nothing half-written):
 
 - ``tiepoints/<frame1>_<frame2>.txt``: the tie points of each kept pair in the Tab 20 format
+  (frame names without their image suffix, blanks as underscores)
   (:mod:`tmmkit.photo.tiepoints`), pixels of the undistorted frames, sigmas from the keypoint
   sizes; ``camera_undistorted.toml`` is their camera, so that
   ``tmmkit photo relor DIR/tiepoints/P.txt --camera DIR/camera_undistorted.toml`` re-orients a
@@ -28,6 +29,7 @@ from __future__ import annotations
 import csv
 import math
 import os
+import re
 import shutil
 import tempfile
 from pathlib import Path
@@ -35,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from tmmkit.frames.rotations import opk_from_matrix
+from tmmkit.imagery.frames import IMAGE_SUFFIXES
 from tmmkit.imagery.sequence import PairResult, SequenceResult
 from tmmkit.io.atomic import make_folder, write_json
 from tmmkit.photo.camera import camera_toml
@@ -46,9 +49,21 @@ RO_COLUMNS = ("frame1", "frame2", "time1", "time2", "omega", "phi", "kappa", "bx
               "displacement_px", "gnss_distance_m", "base_length", "scale_source", "note")
 
 
+def frame_token(name: str) -> str:
+    """A frame name as one token of a file name or a Tab 20 line: an image suffix dropped
+    (000000.png -> 000000; a video's frame my.video_000012 stays), blanks as underscores."""
+    p = Path(name)
+    stem = p.stem if p.suffix.lower() in IMAGE_SUFFIXES else name
+    return _blank_free(stem)
+
+
+def _blank_free(name: str) -> str:
+    return re.sub(r"\s", "_", name)
+
+
 def pair_stem(p: PairResult) -> str:
-    """File stem of a pair: the two frame names without their suffixes."""
-    return f"{Path(p.frame1).stem}_{Path(p.frame2).stem}"
+    """File stem of a pair: the two frame tokens (:func:`frame_token`)."""
+    return f"{frame_token(p.frame1)}_{frame_token(p.frame2)}"
 
 
 def _fmt(v) -> str:
@@ -121,8 +136,8 @@ def write_outputs(res: SequenceResult, out_dir: str | Path, *, match_images: boo
             n = len(p.matches)
             if n == 0:
                 continue
-            tp = TiePoints([p.frame1] * n, [p.frame2] * n, p.matches.uv1, p.matches.uv2,
-                           p.sigmas, np.arange(n), np.arange(n) + 1)
+            tp = TiePoints([_blank_free(p.frame1)] * n, [_blank_free(p.frame2)] * n,
+                           p.matches.uv1, p.matches.uv2, p.sigmas, np.arange(n), np.arange(n) + 1)
             write_tiepoints(stage / "tiepoints" / f"{pair_stem(p)}.txt", tp, header=(
                 f"tie points {p.frame1} -> {p.frame2}: pixels of the undistorted frames "
                 "(camera_undistorted.toml), sigmas from the keypoint sizes [px]"))
