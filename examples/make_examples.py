@@ -13,7 +13,12 @@ documents how they were made and remakes them).
   (:mod:`tmmkit.simulate.drive`; fixes at 2 Hz, 1 m white + 1 m correlated over 10 s, odometer
   at 10 Hz reading 2 % high, seeds 21 and 22), each a folder with ``gnss.csv``,
   ``odometer.csv`` and ``reference.csv`` (the truth), and ``broken/``, a drive whose GNSS file
-  has a bad latitude on its first line: the batch lists it with its error and fuses the others.
+  has a bad latitude on its first line: the batch lists it with its error and fuses the others;
+- ``imagery/facade.avi``, ``camera.toml``, ``calib.txt``: a short synthetic video (14 frames,
+  Motion-JPEG, quality 80) of a textured facade filmed sideways from 10 m with a 3-frame stop
+  (:mod:`tmmkit.imagery.synthetic`, seed 0), its camera file, and the same camera written in
+  KITTI's calib.txt layout (made-up rows, not KITTI data) for ``tmmkit imagery
+  camera-from-kitti``.
 """
 
 from __future__ import annotations
@@ -81,8 +86,25 @@ def drives(folder: Path) -> None:
     (folder / "broken" / "gnss.csv").write_text("time,lat,lon,h\n0.0,north,7.6784,240.0\n")
 
 
+def imagery(folder: Path) -> None:
+    from tmmkit.imagery.synthetic import facade_sequence, write_video
+    from tmmkit.photo.camera import camera_toml
+
+    folder.mkdir(parents=True, exist_ok=True)
+    seq = facade_sequence(14, step_m=0.5, stop=(6, 3))
+    write_video(folder / "facade.avi", seq, seed=0, quality=80)
+    (folder / "camera.toml").write_text(camera_toml(
+        seq.camera, "the synthetic facade video (tmmkit.imagery.synthetic): no distortion"))
+    c = seq.camera
+    rows = [f"P{k}: {c.focal_px:.6e} 0 {c.cx:.6e} {-0.5 * k * c.focal_px:.6e} 0 "
+            f"{c.focal_px:.6e} {c.cy:.6e} 0 0 0 1 0" for k in range(4)]
+    (folder / "calib.txt").write_text("\n".join(rows) + "\n")
+
+
 if __name__ == "__main__":
     network(HERE / "network")
     photo(HERE / "photo")
     drives(HERE / "fuse" / "drives")
-    print(f"wrote {HERE / 'network'}, {HERE / 'photo'} and {HERE / 'fuse' / 'drives'}")
+    imagery(HERE / "imagery")
+    print(f"wrote {HERE / 'network'}, {HERE / 'photo'}, {HERE / 'fuse' / 'drives'} and "
+          f"{HERE / 'imagery'}")

@@ -29,6 +29,11 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "Fuse GNSS and odometer into a trajectory, evaluate it, write GIS files and a report.",
     ),
     "odometer": ("tmmkit.cli.fuse", "odometer", "Odometer tools."),
+    "imagery": (
+        "tmmkit.cli.imagery",
+        "imagery",
+        "Image pipeline: from video or images to tie points, chained orientations, loop closures.",
+    ),
     "photo": (
         "tmmkit.cli.photo",
         "photo",
