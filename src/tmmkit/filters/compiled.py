@@ -30,6 +30,7 @@ from tmmkit.filters.kernels import (
     copy2,
     ekf_covariance,
     gaussian_update,
+    matmul_into,
     sigma_cross_into,
     sigma_points_into,
     sqrt_into,
@@ -55,6 +56,19 @@ from tmmkit.motion.noise import ProcessNoise
 
 ERR_NONFINITE_COVARIANCE = 100  # a square root of a covariance with non-finite entries
 _TWO_PI = 2.0 * math.pi
+
+
+@jit(inline="always")
+def _recorded_sqrt(P, method, S, rep, nrep, k):
+    """S = sqrt(P) by ``method``; a repair is recorded as rep[nrep] = (epoch k, code, clipped);
+    returns the new number of repairs, or -(nrep + 1) when P has non-finite entries."""
+    code, neg = sqrt_into(P, method, S)
+    if code == SQRT_NONFINITE:
+        return -nrep - 1
+    if code != SQRT_OK:
+        rep[nrep, 0], rep[nrep, 1], rep[nrep, 2] = k, code, neg
+        nrep += 1
+    return nrep
 
 
 @jit
@@ -149,12 +163,9 @@ def gaussian_loop(
             else:
                 copy2(Qm, Q)
             if ukf:
-                code, neg = sqrt_into(P, sqrt_method, S)
-                if code == SQRT_NONFINITE:
-                    return ERR_NONFINITE_COVARIANCE, k, 0.0, -1, nrep
-                if code != SQRT_OK:
-                    rep[nrep, 0], rep[nrep, 1], rep[nrep, 2] = k, code, neg
-                    nrep += 1
+                nrep = _recorded_sqrt(P, sqrt_method, S, rep, nrep, k)
+                if nrep < 0:
+                    return ERR_NONFINITE_COVARIANCE, k, 0.0, -1, -nrep - 1
                 sigma_points_into(x, S, eta, X)
                 step[0] = dt
                 transition_rows(mid, X, step, Y)  # as model.f(X, dt) of the Python loop
@@ -181,12 +192,9 @@ def gaussian_loop(
             if typ != MEAS_DIRECT and ukf:  # h nonlinear: the unscented transform
                 Z = Zs[j]
                 if redraw or not have_sig:  # points redrawn from the prediction (Saerkkae)
-                    code, neg = sqrt_into(Pp, sqrt_method, S)
-                    if code == SQRT_NONFINITE:
-                        return ERR_NONFINITE_COVARIANCE, k, 0.0, -1, nrep
-                    if code != SQRT_OK:
-                        rep[nrep, 0], rep[nrep, 1], rep[nrep, 2] = k, code, neg
-                        nrep += 1
+                    nrep = _recorded_sqrt(Pp, sqrt_method, S, rep, nrep, k)
+                    if nrep < 0:
+                        return ERR_NONFINITE_COVARIANCE, k, 0.0, -1, -nrep - 1
                     sigma_points_into(xp, S, eta, X)
                     for i in range(2 * n + 1):
                         measure_into(typ, mpar[j], mlev[j], X[i], Z[i])
@@ -201,18 +209,8 @@ def gaussian_loop(
                 H = Hs[j]
                 measure_into(typ, mpar[j], mlev[j], xp, zp)
                 measure_jacobian_into(typ, mpar[j], mlev[j], xp, H)
-                for i in range(n):
-                    for c in range(m):
-                        acc = 0.0
-                        for q in range(n):
-                            acc += Pp[i, q] * H[c, q]
-                        Pxz[i, c] = acc
-                for r in range(m):
-                    for c in range(m):
-                        acc = 0.0
-                        for q in range(n):
-                            acc += H[r, q] * Pxz[q, c]
-                        HPH[r, c] = acc
+                matmul_into(Pp, H.T, Pxz)
+                matmul_into(H, Pxz, HPH)
             elif ukf and not redraw and have_sig:  # the propagated points (Wan-van der Merwe)
                 Z = Zs[j]
                 for i in range(2 * n + 1):
