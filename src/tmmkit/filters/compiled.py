@@ -41,16 +41,29 @@ from tmmkit.filters.kernels import (
 from tmmkit.filters.result import SKIPPED_NAN
 from tmmkit.filters.sqrt import as_c, check_sqrt
 from tmmkit.motion.kernels import (
+    ACT_ID,
+    CTRA_ID,
+    CTRV_ID,
+    CV_ID,
     MEAS_DIRECT,
     MEAS_POSITION,
     MEAS_SPEED,
     MEAS_VELOCITY,
     MEAS_YAW_RATE,
-    discretise_into,
-    jacobian_rows,
+    act_discretise,
+    act_f_rows,
+    act_jacobian_rows,
+    ctra_discretise,
+    ctra_f_rows,
+    ctra_jacobian_rows,
+    ctrv_discretise,
+    ctrv_f_rows,
+    ctrv_jacobian_rows,
+    cv_discretise,
+    cv_f_rows,
+    cv_jacobian_rows,
     measure_into,
     measure_jacobian_into,
-    transition_rows,
 )
 from tmmkit.motion.noise import ProcessNoise
 
@@ -71,10 +84,12 @@ def _recorded_sqrt(P, method, S, rep, nrep, k):
     return nrep
 
 
-@jit
-def gaussian_loop(
+@jit(inline="always")
+def _loop_body(
+    f_rows,
+    jac_rows,
+    discretise,
     ukf,
-    mid,
     x0,
     P0,
     t,
@@ -83,15 +98,7 @@ def gaussian_loop(
     z,
     R,
     valid,
-    dims,
-    idx,
-    mtype,
-    mpar,
-    mlev,
-    angs,
-    n_angs,
-    gate,
-    huber,
+    meas,
     noise_mode,
     Qm,
     Wm,
@@ -100,23 +107,17 @@ def gaussian_loop(
     sqrt_method,
     redraw,
     angle,
-    xs,
-    Ps,
-    xps,
-    Pps,
-    Cs,
-    inn,
-    Sout,
-    nis_out,
-    st,
-    rep,
+    outs,
 ):
-    """The run loop of ``GaussianFilter.run`` for an EKF (``ukf`` False) or a UKF over model
-    ``mid`` with the measurement models j of type mtype[j] (:data:`MEAS_DIRECT`: the states
+    """The run loop of ``GaussianFilter.run`` for an EKF (``ukf`` False) or a UKF over the
+    model whose row kernels are ``f_rows``, ``jac_rows`` and ``discretise`` (one loop per
+    model, :data:`LOOPS`, so that a run compiles only its model's kernels) with the measurement models j of type mtype[j] (:data:`MEAS_DIRECT`: the states
     idx[j, :dims[j]]; else :func:`tmmkit.motion.kernels.measure_into` with mpar[j], mlev[j]),
     angles at angs[j, :n_angs[j]]; gate[j], huber[j] their robust limits. ``noise_mode`` 0: Q = Qm; 1: Q = discretised G = Qm at the prior.
     Writes the result arrays and the square-root repairs rep[i] = (epoch, code, clipped);
     returns (error code, epoch, value, measurement model, number of repairs)."""
+    dims, idx, mtype, mpar, mlev, angs, n_angs, gate, huber = meas
+    xs, Ps, xps, Pps, Cs, inn, Sout, nis_out, st, rep = outs
     n = x0.shape[0]
     K = t.shape[0]
     x = x0.copy()
@@ -159,7 +160,7 @@ def gaussian_loop(
         t_prev = t[k]
         if dt > 0.0:
             if noise_mode == 1:
-                discretise_into(mid, x, dt, Qm, Q)
+                discretise(x, dt, Qm, Q)
             else:
                 copy2(Qm, Q)
             if ukf:
@@ -168,13 +169,13 @@ def gaussian_loop(
                     return ERR_NONFINITE_COVARIANCE, k, 0.0, -1, -nrep - 1
                 sigma_points_into(x, S, eta, X)
                 step[0] = dt
-                transition_rows(mid, X, step, Y)  # as model.f(X, dt) of the Python loop
+                f_rows(X, step, Y)  # as model.f(X, dt) of the Python loop
                 ukf_predict_moments(Y, S, Wm, Wc, eta, angle, Q, xp, D, Pp, C)
                 have_sig = True
             else:
                 step[0] = dt
-                jacobian_rows(mid, x.reshape((1, n)), step, F.reshape((1, n, n)))
-                transition_rows(mid, x.reshape((1, n)), step, xp.reshape((1, n)))
+                jac_rows(x.reshape((1, n)), step, F.reshape((1, n, n)))
+                f_rows(x.reshape((1, n)), step, xp.reshape((1, n)))
                 ekf_covariance(F, P, Q, Pp, C)
         else:
             copy1(x, xp)
@@ -272,8 +273,208 @@ def gaussian_loop(
     return ERR_NONE, -1, 0.0, -1, nrep
 
 
+@jit
+def _loop_cv(
+    ukf,
+    x0,
+    P0,
+    t,
+    t0,
+    kind,
+    z,
+    R,
+    valid,
+    meas,
+    noise_mode,
+    Qm,
+    Wm,
+    Wc,
+    eta,
+    sqrt_method,
+    redraw,
+    angle,
+    outs,
+):
+    """:func:`_loop_body` of CV."""
+    return _loop_body(
+        cv_f_rows,
+        cv_jacobian_rows,
+        cv_discretise,
+        ukf,
+        x0,
+        P0,
+        t,
+        t0,
+        kind,
+        z,
+        R,
+        valid,
+        meas,
+        noise_mode,
+        Qm,
+        Wm,
+        Wc,
+        eta,
+        sqrt_method,
+        redraw,
+        angle,
+        outs,
+    )
+
+
+@jit
+def _loop_ctrv(
+    ukf,
+    x0,
+    P0,
+    t,
+    t0,
+    kind,
+    z,
+    R,
+    valid,
+    meas,
+    noise_mode,
+    Qm,
+    Wm,
+    Wc,
+    eta,
+    sqrt_method,
+    redraw,
+    angle,
+    outs,
+):
+    """:func:`_loop_body` of CTRV."""
+    return _loop_body(
+        ctrv_f_rows,
+        ctrv_jacobian_rows,
+        ctrv_discretise,
+        ukf,
+        x0,
+        P0,
+        t,
+        t0,
+        kind,
+        z,
+        R,
+        valid,
+        meas,
+        noise_mode,
+        Qm,
+        Wm,
+        Wc,
+        eta,
+        sqrt_method,
+        redraw,
+        angle,
+        outs,
+    )
+
+
+@jit
+def _loop_act(
+    ukf,
+    x0,
+    P0,
+    t,
+    t0,
+    kind,
+    z,
+    R,
+    valid,
+    meas,
+    noise_mode,
+    Qm,
+    Wm,
+    Wc,
+    eta,
+    sqrt_method,
+    redraw,
+    angle,
+    outs,
+):
+    """:func:`_loop_body` of ACT."""
+    return _loop_body(
+        act_f_rows,
+        act_jacobian_rows,
+        act_discretise,
+        ukf,
+        x0,
+        P0,
+        t,
+        t0,
+        kind,
+        z,
+        R,
+        valid,
+        meas,
+        noise_mode,
+        Qm,
+        Wm,
+        Wc,
+        eta,
+        sqrt_method,
+        redraw,
+        angle,
+        outs,
+    )
+
+
+@jit
+def _loop_ctra(
+    ukf,
+    x0,
+    P0,
+    t,
+    t0,
+    kind,
+    z,
+    R,
+    valid,
+    meas,
+    noise_mode,
+    Qm,
+    Wm,
+    Wc,
+    eta,
+    sqrt_method,
+    redraw,
+    angle,
+    outs,
+):
+    """:func:`_loop_body` of CTRA."""
+    return _loop_body(
+        ctra_f_rows,
+        ctra_jacobian_rows,
+        ctra_discretise,
+        ukf,
+        x0,
+        P0,
+        t,
+        t0,
+        kind,
+        z,
+        R,
+        valid,
+        meas,
+        noise_mode,
+        Qm,
+        Wm,
+        Wc,
+        eta,
+        sqrt_method,
+        redraw,
+        angle,
+        outs,
+    )
+
+
+LOOPS = {CV_ID: _loop_cv, CTRV_ID: _loop_ctrv, ACT_ID: _loop_act, CTRA_ID: _loop_ctra}
+"""Model number -> its compiled run loop (the same body over that model's kernels)."""
+
+
 def measurement_descriptor(mm) -> tuple[int, tuple[int, ...]] | None:
-    """(type, state indices) of a measurement model for :func:`gaussian_loop`
+    """(type, state indices) of a measurement model for the run loops (:data:`LOOPS`)
     (:data:`tmmkit.motion.kernels.MEAS_DIRECT` ...), or None when only the generic loop can
     evaluate it (user models, a lever arm on a model without heading / speed states)."""
     from tmmkit.motion.calibrated import BIAS, SCALE, GyroYawRate, OdometerSpeed
@@ -302,7 +503,7 @@ def measurement_descriptor(mm) -> tuple[int, tuple[int, ...]] | None:
 
 
 def loop_plan(filt, models) -> dict | None:
-    """The arguments of :func:`gaussian_loop` that describe ``filt`` and the measurement
+    """The arguments of the run loop (:data:`LOOPS`) that describe ``filt`` and the measurement
     models of a run, or None when the run needs the generic Python loop."""
     from tmmkit.filters.ekf import EKF
     from tmmkit.filters.gaussian import GaussianFilter
@@ -382,15 +583,14 @@ def loop_plan(filt, models) -> dict | None:
 
 
 def run_loop(plan: dict, seq, models, x0, P0, t0: float, out: dict) -> list[tuple[int, str]]:
-    """Run :func:`gaussian_loop` with ``plan`` (from :func:`loop_plan`) over ``seq`` into the
+    """Run the model's loop of :data:`LOOPS` with ``plan`` (from :func:`loop_plan`) over ``seq`` into the
     result arrays ``out``; returns the repairs; raises the generic loop's errors."""
     from tmmkit.filters.gaussian import update_error
 
     K = len(seq)
     rep = np.zeros((K, 3), dtype=np.int64)
-    err, k, value, j, nrep = gaussian_loop(
+    err, k, value, j, nrep = LOOPS[plan["mid"]](
         plan["ukf"],
-        plan["mid"],
         as_c(x0),
         as_c(P0),
         as_c(seq.t),
@@ -399,15 +599,8 @@ def run_loop(plan: dict, seq, models, x0, P0, t0: float, out: dict) -> list[tupl
         as_c(seq.z),
         as_c(seq.R),
         np.ascontiguousarray(seq.valid, dtype=np.bool_),
-        plan["dims"],
-        plan["idx"],
-        plan["mtype"],
-        plan["mpar"],
-        plan["mlev"],
-        plan["angs"],
-        plan["n_angs"],
-        plan["gate"],
-        plan["huber"],
+        tuple(plan[k] for k in ("dims", "idx", "mtype", "mpar", "mlev", "angs", "n_angs", "gate",
+                                "huber")),
         plan["noise_mode"],
         plan["Qm"],
         plan["Wm"],
@@ -416,16 +609,8 @@ def run_loop(plan: dict, seq, models, x0, P0, t0: float, out: dict) -> list[tupl
         plan["sqrt_method"],
         plan["redraw"],
         plan["angle"],
-        out["x"],
-        out["P"],
-        out["x_pred"],
-        out["P_pred"],
-        out["cross"],
-        out["innovation"],
-        out["S"],
-        out["nis"],
-        out["status"],
-        rep,
+        (out["x"], out["P"], out["x_pred"], out["P_pred"], out["cross"], out["innovation"],
+         out["S"], out["nis"], out["status"], rep),
     )
     repairs = []
     for epoch, code, neg in rep[:nrep].tolist():
