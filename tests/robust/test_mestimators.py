@@ -16,28 +16,22 @@ from tmmkit.adjustment.gauss_markov import least_squares
 from tmmkit.errors import InputError, SingularMatrixError
 from tmmkit.robust import fit
 from tmmkit.robust.irls import ConvergenceWarning
-from tmmkit.robust.mestimators import (
-    hampel,
-    hampel_weight,
-    huber,
-    huber_weight,
-    mallows,
-    mallows_mcd,
-)
+from tmmkit.robust.mestimators import hampel, huber, mallows, mallows_mcd
+from tmmkit.robust.norms import Hampel, Huber
 
 
 def test_weight_functions_closed_form():
     u = np.array([0.0, 1.0, -2.0, 3.0, -8.0])
-    np.testing.assert_allclose(huber_weight(u, 2.0), [1, 1, 1, 2 / 3, 0.25])
+    np.testing.assert_allclose(Huber(2.0).weights(u), [1, 1, 1, 2 / 3, 0.25])
     a, b, c = 1.7, 3.4, 8.5
     u = np.array([0.0, 1.7, -2.0, 3.4, 5.0, -8.5, 9.0])
     expected = [1, 1, 1.7 / 2, 0.5, 1.7 * 3.5 / (5.1 * 5), 0, 0]
-    np.testing.assert_allclose(hampel_weight(u, a, b, c), expected, atol=1e-15)
+    np.testing.assert_allclose(Hampel(a, b, c).weights(u), expected, atol=1e-15)
     # psi = u * omega is continuous at a, b, c
     for knot in (a, b, c):
         lo, hi = knot * (1 - 1e-12), knot * (1 + 1e-12)
-        assert lo * hampel_weight(np.array([lo]))[0] == pytest.approx(
-            hi * hampel_weight(np.array([hi]))[0], abs=1e-9)
+        assert lo * Hampel().weights(np.array([lo]))[0] == pytest.approx(
+            hi * Hampel().weights(np.array([hi]))[0], abs=1e-9)
 
 
 @pytest.mark.parametrize("name", DATASETS)

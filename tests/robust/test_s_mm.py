@@ -15,31 +15,25 @@ from scipy import integrate, stats
 
 from robust_refs import DATASETS, load
 from tmmkit.errors import InputError, SingularMatrixError
+from tmmkit.robust.norms import Bisquare
 from tmmkit.robust.s_mm import (
     C_MM,
     C_S,
     K_THESIS,
     m_scale,
     mm_estimator,
-    rho_bisquare,
     s_estimator,
-    weight_bisquare,
 )
 
 
 def test_bisquare_constants():
     # K = E_Phi[rho] = rho(inf) / 2 defines c = 1.54764 (50 % breakdown, consistency)
-    e_rho = integrate.quad(lambda u: rho_bisquare(u, C_S) * stats.norm.pdf(u), -10, 10)[0]
+    e_rho = integrate.quad(lambda u: Bisquare(C_S).rho(u) * stats.norm.pdf(u), -10, 10)[0]
     assert e_rho == pytest.approx(C_S**2 / 12, rel=1e-5)
     # the thesis's K = 0.199 is the same with c = 1.547 rounded
     assert 1.547**2 / 12 == pytest.approx(K_THESIS, abs=5e-4)
     # 95 % efficiency of the MM step: E[psi']^2 / E[psi^2] at c = 4.685061
-    def psi(u):
-        return u * weight_bisquare(u, C_MM)
-
-    def dpsi(u):
-        t = (u / C_MM) ** 2
-        return np.where(t < 1, (1 - t) * (1 - 5 * t), 0.0)
+    psi, dpsi = Bisquare(C_MM).psi, Bisquare(C_MM).psi_deriv
     num = integrate.quad(lambda u: dpsi(u) * stats.norm.pdf(u), -C_MM, C_MM)[0] ** 2
     den = integrate.quad(lambda u: psi(u) ** 2 * stats.norm.pdf(u), -C_MM, C_MM)[0]
     assert num / den == pytest.approx(0.95, abs=2e-4)
@@ -49,7 +43,7 @@ def test_m_scale_solves_its_equation_and_is_consistent():
     rng = np.random.default_rng(0)
     r = rng.normal(size=200) * 3.0
     s = m_scale(r, d=190)
-    assert np.sum(rho_bisquare(r / s, C_S)) / 190 == pytest.approx(0.5 * C_S**2 / 6, rel=1e-12)
+    assert np.sum(Bisquare(C_S).rho(r / s)) / 190 == pytest.approx(0.5 * C_S**2 / 6, rel=1e-12)
     big = rng.normal(size=200_000) * 2.5
     assert m_scale(big) == pytest.approx(2.5, rel=0.01)
     # exact fit: more than half the residuals zero -> scale 0
@@ -90,7 +84,7 @@ def test_fixed_points_and_outliers(shared_data):
     mm = mm_estimator(A, y)
     # weighted normal equations at the fixed scale: A' W e = 0
     u = mm.residuals / mm.scale
-    g = A.T @ (weight_bisquare(u, C_MM) * mm.residuals)
+    g = A.T @ (Bisquare(C_MM).weights(u) * mm.residuals)
     assert np.abs(g).max() <= 1e-8 * np.abs(A.T @ np.abs(mm.residuals)).max()
     np.testing.assert_array_equal(mm.outliers, np.abs(u) > 2.5)
     s = s_estimator(A, y)

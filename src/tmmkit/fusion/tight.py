@@ -52,7 +52,7 @@ from tmmkit.fusion.config import (
 from tmmkit.fusion.graph import BorderedBanded, DriveGraph, Layout
 from tmmkit.fusion.inputs import FusionInputs
 from tmmkit.gnss.mixture import NlosMixture
-from tmmkit.gnss.spp import WEIGHTS, Epochs, observation_weights
+from tmmkit.gnss.spp import ROBUST_NORMS, Epochs, observation_weights
 from tmmkit.io.odometer import OdometerSeries
 from tmmkit.io.trajectory import LocalFrame, Trajectory
 from tmmkit.motion.angles import wrap
@@ -319,7 +319,7 @@ def tight_adjustment(
                 wf_new, mu = mix.factors(z)
                 shift = mu / sw
             else:
-                wf_new = WEIGHTS[phase](z / scale)
+                wf_new = ROBUST_NORMS[phase].weights(z / scale)
             step = float(np.max(np.abs(dx[: L.E * L.q])))
             dw = float(np.max(np.abs(wf_new - wf)))
             trace.append((phase, held, step, dw, scale))

@@ -38,8 +38,7 @@ import numpy as np
 
 from tmmkit.errors import InputError
 from tmmkit.io.smartloc import SYSTEMS, Pseudoranges
-from tmmkit.robust.mestimators import hampel_weight, huber_weight
-from tmmkit.robust.s_mm import weight_bisquare
+from tmmkit.robust.norms import Bisquare, Hampel, Huber, Norm, OneSidedBisquare
 from tmmkit.robust.scale import MAD_CONSTANT
 
 OMEGA_E = 7.2921151467e-5
@@ -289,12 +288,14 @@ NLOS_C = 1.5
 """Cut-off of the one-sided bisquare of ``method="nlos"`` (in robust-scale units). Chosen on the
 Berlin drive (1.5: median 13.5 m, 2.0: 14.1 m, 3.0: 14.1 m; docs/fusion.md), so a tuned value."""
 
-WEIGHTS = {
-    "huber": lambda u: huber_weight(u, 1.345),
-    "hampel": lambda u: hampel_weight(u, 1.7, 3.4, 8.5),
-    "bisquare": lambda u: weight_bisquare(u, 4.685),
-    "nlos": lambda u: np.where(u < 0.0, 1.0, weight_bisquare(u, NLOS_C)),
+ROBUST_NORMS: dict[str, Norm] = {
+    "huber": Huber(),  # k = 1.345
+    "hampel": Hampel(),  # a, b, c = 1.7, 3.4, 8.5
+    "bisquare": Bisquare(),  # c = 4.685
+    "nlos": OneSidedBisquare(NLOS_C),
 }
+"""The norms (:mod:`tmmkit.robust.norms`) of the M-estimator methods, with their default tuning
+(95 % efficiency at the normal for Huber and the bisquare); IRLS uses their ``weights``."""
 
 
 def _absent_clocks(ep: Epochs, used: np.ndarray) -> np.ndarray:
@@ -466,8 +467,8 @@ def single_point_positioning(
     )
     factor = np.where(ep.valid, 1.0, 0.0)
     it = 0
-    if method in WEIGHTS:
-        wf = WEIGHTS[method]
+    if method in ROBUST_NORMS:
+        wf = ROBUST_NORMS[method].weights
         if start == "lts":
             x = _lts_start(ep, x, e, A, p, np.random.default_rng(seed), n_subsets)
         for it in range(1, max_iter + 1):  # noqa: B007

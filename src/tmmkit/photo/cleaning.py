@@ -50,8 +50,9 @@ from tmmkit.photo.relor import (
 from tmmkit.robust.forward_search import forward_search
 from tmmkit.robust.hooks import ModelHooks
 from tmmkit.robust.lxs import trimmed_criterion
+from tmmkit.robust.norms import Bisquare
 from tmmkit.robust.ransac import ransac
-from tmmkit.robust.s_mm import C_MM, weight_bisquare
+from tmmkit.robust.s_mm import C_MM
 from tmmkit.robust.scale import lms_scale, mad0
 
 METHODS = ("none", "lms", "lts", "lms+ransac", "lms+fs", "lts+ransac", "lts+fs")
@@ -166,7 +167,7 @@ def _robust_start(l: np.ndarray, c: float, sig: np.ndarray, seed: int):
     and, when the RANSAC inliers are (near) planar, the classical zero-rotation starts with the
     base along x and along z. Each is refined by
     a few iteratively reweighted Gauss-Helmert steps (Tukey's biweight, c = 4.685 MAD:
-    :func:`tmmkit.robust.s_mm.weight_bisquare`, :func:`tmmkit.robust.scale.mad0`) and scored
+    :class:`tmmkit.robust.norms.Bisquare`, :func:`tmmkit.robust.scale.mad0`) and scored
     by the median residual of the points in front of both cameras; a candidate with markedly
     fewer points in front loses (on a planar facade the twin solution puts about half of the
     points behind a camera).
@@ -221,7 +222,7 @@ def _irls(l, c, sig, R0, b0, rounds: int = 3):
         param = parametrisation_for("asymmetric", "auto", b, 1.0)
         x = params_from_relative(param, R, b)
         r = CoplanarityModel(param, c).point_residuals(x, l)
-        w = weight_bisquare(r / (mad0(r) + 1e-12), C_MM)
+        w = Bisquare(C_MM).weights(r / (mad0(r) + 1e-12))
         w_sig = sig / np.sqrt(np.maximum(w, 1e-8))[:, None]
         ro = adjust(l, c, param, x, w_sig, max_iter=3)
         R, b = ro.R, ro.b if np.mean(ro.in_front) >= 0.5 else -ro.b

@@ -2,7 +2,9 @@
 
 All four minimise sum rho(u_i) with u_i = sqrt(p_i) e_i / S (eq 2), S the robust scale (eq 3)
 re-estimated at every iteration, by the IRLS engine of :mod:`tmmkit.robust.irls`, from the
-weighted least-squares start. Weight functions omega(u) = psi(u)/u:
+weighted least-squares start, with the weights omega(u) = psi(u)/u of the norm objects of
+:mod:`tmmkit.robust.norms` (:class:`~tmmkit.robust.norms.Huber`,
+:class:`~tmmkit.robust.norms.Hampel`):
 
 - Huber (Huber 1964; k = 2 after Draper & Smith): omega = min(1, k/|u|);
 - Hampel three-part redescending (Hampel et al. 1986; a, b, c = 1.7, 3.4, 8.5): 1 for |u| <= a,
@@ -26,8 +28,6 @@ parameters) converge further: up to ~6e-4 of the largest coefficient from rlm's 
 
 from __future__ import annotations
 
-from functools import partial
-
 import numpy as np
 from scipy.stats import chi2
 
@@ -35,32 +35,15 @@ from tmmkit.adjustment.gauss_markov import least_squares
 from tmmkit.errors import InputError
 from tmmkit.robust.irls import RLM_SCALE, IRLSOutcome, check_inputs, irls
 from tmmkit.robust.mcd import mcd
+from tmmkit.robust.norms import Hampel, Huber
 from tmmkit.robust.result import RobustResult
 from tmmkit.robust.scale import SCALES
 
 HUBER_K = 2.0
-HAMPEL_ABC = (1.7, 3.4, 8.5)
+HAMPEL_ABC = (Hampel.a, Hampel.b, Hampel.c)
+"""Hampel's a, b, c of the thesis (Tab 1), the defaults of :class:`~tmmkit.robust.norms.Hampel`."""
 DEFAULT_CUTOFF = 2.5
 FLAGS = ("weight", "cutoff")
-
-
-def huber_weight(u: np.ndarray, k: float = HUBER_K) -> np.ndarray:
-    """Huber's omega(u) = psi(u)/u = min(1, k/|u|)."""
-    a = np.abs(u)
-    return np.where(a <= k, 1.0, k / np.where(a > k, a, 1.0))
-
-
-def hampel_weight(
-    u: np.ndarray, a: float = HAMPEL_ABC[0], b: float = HAMPEL_ABC[1], c: float = HAMPEL_ABC[2]
-) -> np.ndarray:
-    """Hampel's three-part omega(u) (Tab 1), see the module docstring."""
-    x = np.abs(u)
-    safe = np.where(x > 0, x, 1.0)
-    return np.select(
-        [x <= a, x <= b, x <= c],
-        [1.0, a / safe, a * (c - x) / ((c - b) * safe)],
-        default=0.0,
-    )
 
 
 def _check_common(scale: str, flag: str, cutoff: float) -> None:
@@ -136,7 +119,7 @@ def huber(
     if not k > 0:
         raise InputError(f"Huber tuning k must be positive, got {tuning!r}")
     _check_common(scale, flag, cutoff)
-    out = irls(A, y, partial(huber_weight, k=k), p=p, scale=scale, tol=tol, max_iter=max_iter,
+    out = irls(A, y, Huber(k).weights, p=p, scale=scale, tol=tol, max_iter=max_iter,
                method="huber", criterion=criterion)
     return _result("huber", out, p, flag, cutoff, k, {"tuning": k, "scale_kind": scale})
 
@@ -167,7 +150,7 @@ def hampel(
     if not 0 < a <= b < c:
         raise InputError(f"Hampel tuning needs 0 < a <= b < c, got {tuning!r}")
     _check_common(scale, flag, cutoff)
-    out = irls(A, y, partial(hampel_weight, a=a, b=b, c=c), p=p, scale=scale, tol=tol,
+    out = irls(A, y, Hampel(a, b, c).weights, p=p, scale=scale, tol=tol,
                max_iter=max_iter, method="hampel", criterion=criterion)
     return _result("hampel", out, p, flag, cutoff, a, {"tuning": (a, b, c), "scale_kind": scale})
 
@@ -191,7 +174,7 @@ def _mallows(
     if not k > 0:
         raise InputError(f"Mallows tuning k must be positive, got {tuning!r}")
     _check_common(scale, flag, cutoff)
-    out = irls(A, y, partial(huber_weight, k=k), p=p, scale=scale, leverage=leverage, tol=tol,
+    out = irls(A, y, Huber(k).weights, p=p, scale=scale, leverage=leverage, tol=tol,
                max_iter=max_iter, method=method, criterion=criterion)
     # a leverage recomputed at every step (callable) is filled in by the caller
     fixed_leverage = 1.0 if callable(leverage) else leverage

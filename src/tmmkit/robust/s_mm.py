@@ -1,6 +1,6 @@
 """S- and MM-estimators of regression with Tukey's bisquare (thesis 2.1.1.4-2.1.1.5, Tab 3-5).
 
-Bisquare, in the thesis's normalisation (Tab 3):
+Bisquare (:class:`tmmkit.robust.norms.Bisquare`), in the thesis's normalisation (Tab 3):
     rho(u) = u^2/2 - u^4/(2c^2) + u^6/(6c^4) for |u| <= c,  c^2/6 beyond,
     psi(u)/u = (1 - (u/c)^2)^2 for |u| <= c, 0 beyond.
 
@@ -47,6 +47,7 @@ from tmmkit.robust.irls import (
     irls,
     zero_tolerance,
 )
+from tmmkit.robust.norms import Bisquare
 from tmmkit.robust.result import RobustResult
 
 C_S = 1.54764
@@ -60,23 +61,10 @@ TINY = 1e-300
 VARIANTS = ("standard", "thesis")
 
 
-def rho_bisquare(u: np.ndarray, c: float) -> np.ndarray:
-    """Tukey's rho in the thesis's normalisation (Tab 3): rho(inf) = c^2/6."""
-    t = np.minimum((np.asarray(u) / c) ** 2, 1.0)
-    return (c * c / 6.0) * (1.0 - (1.0 - t) ** 3)
-
-
-def weight_bisquare(u: np.ndarray, c: float) -> np.ndarray:
-    """psi(u)/u = (1 - (u/c)^2)^2 for |u| <= c, else 0."""
-    t = (np.asarray(u) / c) ** 2
-    return np.where(t < 1.0, (1.0 - t) ** 2, 0.0)
-
-
 def _mean_rho01(r: np.ndarray, s: np.ndarray | float, c: float, d: float) -> np.ndarray:
-    """(1/d) sum rho(r/s)/rho(inf) along the last axis."""
+    """(1/d) sum chi(r/s) = (1/d) sum rho(r/s)/rho(inf) along the last axis."""
     s = np.asarray(s, dtype=float)
-    t = np.minimum((r / (s[..., None] if s.ndim else s) / c) ** 2, 1.0)
-    return (1.0 - (1.0 - t) ** 3).sum(axis=-1) / d
+    return Bisquare(c).chi(r / (s[..., None] if s.ndim else s)).sum(axis=-1) / d
 
 
 def m_scale(
@@ -189,7 +177,7 @@ def _refine(
     for it in range(1, max_iter + 1):
         if s == 0.0:
             return x, 0.0, it, True
-        w = weight_bisquare(e / s, c)
+        w = Bisquare(c).weights(e / s)
         try:
             x_new, _ = solve_normal((A * w[:, None]).T @ A, (A * w[:, None]).T @ y)
         except SingularMatrixError:
@@ -254,7 +242,7 @@ def _outcome(
     sp = np.sqrt(p)
     if s > 0:
         u = sp * e / s
-        w = np.where(p > 0, weight_bisquare(u, c_w), 0.0)
+        w = np.where(p > 0, Bisquare(c_w).weights(u), 0.0)
         outliers = (np.abs(u) > cutoff) & (p > 0)
     else:  # exact fit of more than half the data
         nonzero = np.abs(sp * e) > zero_tolerance(y, sp)
@@ -299,7 +287,7 @@ def _fast_s(
     for _ in range(n_refine):
         s = _m_scale_batch(R, s, c, b, d, 2, newton=2)
         with np.errstate(over="ignore"):
-            W = weight_bisquare(R / s[:, None], c)
+            W = Bisquare(c).weights(R / s[:, None])
         B_new, ok = _batched_wls(As, ys, W)
         B = np.where(ok[:, None], B_new, B)
         R = ys[None, :] - B @ As.T
@@ -400,7 +388,7 @@ def mm_estimator(
             return m_scale(r, c_s, b_s, d_s, zero_tol=zero_tolerance(y, np.sqrt(p)))
     else:
         scale = S.scale
-    out = irls(A, y, lambda u: weight_bisquare(u, tuning), p=p, scale=scale, x0=S.params,
+    out = irls(A, y, Bisquare(tuning).weights, p=p, scale=scale, x0=S.params,
                tol=tol, max_iter=max_iter, method="mm")
     return _outcome("mm", A, y, p, out.params, out.scale, tuning, cut, out.iterations,
                     out.converged, extras)
