@@ -197,3 +197,22 @@ def test_ls_rejected_observations_have_weight_zero(capsys, network, tmp_path):
     d = json.loads(out.read_text())
     assert all(d["weights"][i] == 0.0 for i in d["outliers"])
     assert sum(w == 1.0 for w in d["weights"]) == 9 - len(d["outliers"])
+
+
+def test_fit_prints_the_coefficient_table_and_writes_cov_params_bse(capsys, tmp_path):
+    """MM on stackloss: se as R robustbase lmrob (tests/robust/data/r_inference.json, 1e-4)."""
+    src = data.path("robust", "stackloss.csv")
+    out_json = tmp_path / "mm.json"
+    code, out, err = run(capsys, "robust", "fit", src, "--method", "mm", "--json", out_json)
+    assert code == 0, err
+    assert "se" in out and "ci low" in out and "ci high" in out and "lmrob-avar1" in out
+    d = json.loads(out_json.read_text())
+    np.testing.assert_allclose(d["bse"], [5.29779752, 0.117429193, 0.262963497, 0.0698898571],
+                               rtol=1e-4)
+    assert np.asarray(d["cov_params"]).shape == (4, 4) and np.asarray(d["conf_int"]).shape == (4, 2)
+    assert d["cov_kind"] == "lmrob-avar1"
+    # Huber's sandwich chosen with --option cov=H2; a wrong one is a one-line error
+    code, out, err = run(capsys, "robust", "fit", src, "--method", "huber", "--option", "cov=H2")
+    assert code == 0 and "huber-H2" in out, err
+    code, out, err = run(capsys, "robust", "fit", src, "--method", "huber", "--option", "cov=H9")
+    assert code == 2 and "unknown covariance 'H9'" in err and len(err.strip().splitlines()) == 1

@@ -32,6 +32,10 @@ def titled(title: str) -> Table:
     return Table(title=title, title_justify="left", min_width=len(title))
 
 
+CI_LEVEL = 0.95
+"""Level of the confidence intervals printed with the coefficients."""
+
+
 def _fmt(v: float, digits: int = 6) -> str:
     if v is None or not np.isfinite(v):
         return "-"
@@ -41,20 +45,25 @@ def _fmt(v: float, digits: int = 6) -> str:
 def print_result(
     result: RobustResult, names: list[str], source: str, console: Console | None = None
 ) -> None:
-    """Parameters, scale, outliers with their weights; for ``ls`` the reliability per observation."""
+    """Coefficient table (estimate, standard error and 95 % interval from the method's covariance),
+    scale, outliers with their weights; for ``ls`` the reliability per observation."""
     con = console or _console()
     ex = result.extras
     title = f"{result.method} on {source}: m = {result.residuals.size}, n = {result.params.size}"
+    se, ci = result.bse, result.conf_int(CI_LEVEL)
+    if se is not None:
+        q = f"t({result.ci_df})" if result.ci_df else "normal"
+        title += f"; covariance {result.cov_kind}, {CI_LEVEL:.0%} intervals {q}"
     t = titled(title)
     t.add_column("parameter")
     t.add_column("estimate", justify="right")
-    std = ex.get("std_params")
-    if std is not None:
-        t.add_column("std", justify="right")
+    if se is not None:
+        for col in ("se", "ci low", "ci high"):
+            t.add_column(col, justify="right")
     for j, name in enumerate(names):
         row = [name, _fmt(result.params[j], 8)]
-        if std is not None:
-            row.append(_fmt(float(np.asarray(std)[j]), 3))
+        if se is not None:
+            row += [_fmt(float(se[j]), 4), _fmt(float(ci[j, 0]), 6), _fmt(float(ci[j, 1]), 6)]
         t.add_row(*row)
     con.print(t)
     facts = [f"scale = {_fmt(result.scale)}", f"iterations = {result.iterations}"]

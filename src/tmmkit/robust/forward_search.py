@@ -43,7 +43,8 @@ per step is O(m n) for the residuals and leverages, not a refit.
 k = init ... m - 1, for the quantiles of :data:`~tmmkit.robust.fs_envelopes.QUANTILES`),
 ``entry_order`` (units in the order in which they last entered the subset),
 ``coef_trajectory`` (rows (k, b_k)), ``scale_trajectory`` (rows (k, s_k)), ``signal_m``,
-``stop_m``, ``init``, ``reason``, ``start`` and ``start_subset``.
+``stop_m``, ``init``, ``reason``, ``start`` and ``start_subset``. ``cov_params``: least squares
+on the units judged homogeneous (:func:`tmmkit.robust.inference.inlier_covariance`).
 """
 
 from __future__ import annotations
@@ -63,6 +64,7 @@ from tmmkit.robust.fs_envelopes import (
     t_signal,
 )
 from tmmkit.robust.hooks import NO_HOOKS, ModelHooks
+from tmmkit.robust.inference import inlier_covariance
 from tmmkit.robust.lxs import fast_lts, lms_search, resolve_h
 from tmmkit.robust.result import RobustResult
 from tmmkit.robust.subsets import check_rank, given_subset
@@ -268,7 +270,8 @@ def forward_search(
         residuals = y - A @ res.params
     return RobustResult(method=res.method, params=res.params, residuals=residuals,
                         weights=(~outliers).astype(float), outliers=outliers, scale=res.scale,
-                        iterations=res.iterations, converged=res.converged, extras=ex)
+                        iterations=res.iterations, converged=res.converged, extras=ex,
+                        cov_params=res.cov_params, cov_kind=res.cov_kind, ci_df=res.ci_df)
 
 
 def _start_fit(Aw, yw, start, given, m0, n, h, n_subsets, exhaustive_limit, seed):
@@ -424,7 +427,7 @@ def _search(A, y, sw, start, given, m0, init, hooks, *, rule, t_prob, h, n_subse
             "start": start,
             "start_subset": ins0,
         },
-    )
+    ).with_inference(inlier_covariance(Aw, yw, params, ~outliers))
 
 
 def plot_monitoring(result: RobustResult, path: str | Path) -> Path:

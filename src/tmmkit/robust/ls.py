@@ -62,4 +62,7 @@ def ls(
             "params_cleaned": cleaned.params,
             "sigma0_cleaned": cleaned.sigma0,
         },
+        cov_params=full.covariance,
+        cov_kind="ls",
+        ci_df=int(full.redundancy) if full.redundancy > 0 else None,
     )

@@ -36,6 +36,9 @@ without its small-sample factor, sqrt(objective / h / c) with the normal consist
 c = 1 - 2 (m/h) q phi(q), q = Phi^-1((h + m) / (2 m))), ``reweight_scale`` (S), ``n_subsets``,
 ``exhaustive`` (bool), ``cutoff``.
 
+``cov_params``: least squares on the inliers, s^2 (A_in' A_in)^-1 with s = ``scale``
+(:func:`tmmkit.robust.inference.inlier_covariance`, as robustbase's summary.lts; t intervals).
+
 A priori weights w are applied by whitening (rows of A and y times sqrt(w)); residuals are
 reported in the units of y.
 """
@@ -51,6 +54,7 @@ from scipy import stats
 
 from tmmkit.adjustment.gauss_markov import check_design, wls
 from tmmkit.errors import InputError, SingularMatrixError
+from tmmkit.robust.inference import inlier_covariance
 from tmmkit.robust.result import RobustResult
 from tmmkit.robust.scale import lms_scale
 from tmmkit.robust.subsets import EXHAUSTIVE_LIMIT, candidate_fits, check_rank, random_subsets
@@ -427,7 +431,7 @@ def _result(method, A, y, sw, Aw, yw, raw, objective, raw_scale, h, n_sub, exhau
         iterations=it,
         converged=True,
         extras=extras,
-    )
+    ).with_inference(inlier_covariance(Aw, yw, params, w))
 
 
 def lms(

@@ -33,9 +33,10 @@ from scipy.stats import chi2
 
 from tmmkit.adjustment.gauss_markov import least_squares
 from tmmkit.errors import InputError
+from tmmkit.robust.inference import DEFAULT_SANDWICH, SANDWICHES, gm_covariance, m_covariance
 from tmmkit.robust.irls import RLM_SCALE, IRLSOutcome, check_inputs, irls
 from tmmkit.robust.mcd import mcd
-from tmmkit.robust.norms import Hampel, Huber
+from tmmkit.robust.norms import Hampel, Huber, Norm
 from tmmkit.robust.result import RobustResult
 from tmmkit.robust.scale import SCALES
 
@@ -46,7 +47,7 @@ DEFAULT_CUTOFF = 2.5
 FLAGS = ("weight", "cutoff")
 
 
-def _check_common(scale: str, flag: str, cutoff: float) -> None:
+def _check_common(scale: str, flag: str, cutoff: float, cov: str = DEFAULT_SANDWICH) -> None:
     if scale not in (*SCALES, RLM_SCALE):
         raise InputError(
             f"unknown scale {scale!r}; expected one of {', '.join((*SCALES, RLM_SCALE))}"
@@ -55,6 +56,17 @@ def _check_common(scale: str, flag: str, cutoff: float) -> None:
         raise InputError(f"unknown flag rule {flag!r}; expected one of {', '.join(FLAGS)}")
     if not (np.isfinite(cutoff) and cutoff > 0):
         raise InputError(f"cutoff must be a positive number, got {cutoff!r}")
+    if cov not in SANDWICHES:
+        raise InputError(f"unknown covariance {cov!r}; expected one of {', '.join(SANDWICHES)}")
+
+
+def _inference(A, out: IRLSOutcome, p, norm: Norm, cov: str, leverage=None):
+    """Huber's sandwich ``cov`` (M) or the GM sandwich (with ``leverage``); None at scale 0."""
+    if not out.scale > 0:
+        return None
+    if leverage is None:
+        return m_covariance(A, out.residuals, out.scale, norm, p=p, kind=cov)
+    return gm_covariance(A, out.residuals, out.scale, norm, leverage, p=p)
 
 
 def _result(
@@ -105,6 +117,7 @@ def huber(
     flag: str = "weight",
     cutoff: float = DEFAULT_CUTOFF,
     criterion: str = "scale-params",
+    cov: str = DEFAULT_SANDWICH,
 ) -> RobustResult:
     """Huber M-estimate (thesis 2.1.1.1) by IRLS with the scale re-estimated each step.
 
@@ -112,16 +125,19 @@ def huber(
     (eq 3) or ``"mad0"`` (MASS::rlm), ``tol`` the relative change of scale and parameters.
     ``weights`` are a priori weights p_i, multiplied into the robust weights.
     ``RobustResult.weights`` are the robust weights min(1, k/|u|); ``scale`` is S (units of y
-    for unit weight).
+    for unit weight); ``cov_params`` Huber's sandwich ``cov`` (``"H1"``, ``"H2"``, ``"H3"``,
+    as statsmodels' RLM; :func:`tmmkit.robust.inference.m_covariance`).
     """
     A, y, p = check_inputs(A, y, weights)
     k = float(tuning)
     if not k > 0:
         raise InputError(f"Huber tuning k must be positive, got {tuning!r}")
-    _check_common(scale, flag, cutoff)
-    out = irls(A, y, Huber(k).weights, p=p, scale=scale, tol=tol, max_iter=max_iter,
+    _check_common(scale, flag, cutoff, cov)
+    norm = Huber(k)
+    out = irls(A, y, norm.weights, p=p, scale=scale, tol=tol, max_iter=max_iter,
                method="huber", criterion=criterion)
-    return _result("huber", out, p, flag, cutoff, k, {"tuning": k, "scale_kind": scale})
+    res = _result("huber", out, p, flag, cutoff, k, {"tuning": k, "scale_kind": scale})
+    return res.with_inference(_inference(A, out, p, norm, cov))
 
 
 def hampel(
@@ -136,11 +152,13 @@ def hampel(
     flag: str = "weight",
     cutoff: float = DEFAULT_CUTOFF,
     criterion: str = "scale-params",
+    cov: str = DEFAULT_SANDWICH,
 ) -> RobustResult:
     """Hampel three-part redescending M-estimate (thesis 2.1.1.2, Tab 1), LS start.
 
     ``tuning`` = (a, b, c), 0 < a <= b < c (default 1.7, 3.4, 8.5). Observations with |u| > c get
-    weight 0. Being redescending, the result depends on the (LS) start.
+    weight 0. Being redescending, the result depends on the (LS) start. ``cov``: the sandwich
+    of ``cov_params`` as :func:`huber`.
     """
     A, y, p = check_inputs(A, y, weights)
     try:
@@ -149,10 +167,12 @@ def hampel(
         raise InputError(f"Hampel tuning must be three numbers (a, b, c), got {tuning!r}") from None
     if not 0 < a <= b < c:
         raise InputError(f"Hampel tuning needs 0 < a <= b < c, got {tuning!r}")
-    _check_common(scale, flag, cutoff)
-    out = irls(A, y, Hampel(a, b, c).weights, p=p, scale=scale, tol=tol,
+    _check_common(scale, flag, cutoff, cov)
+    norm = Hampel(a, b, c)
+    out = irls(A, y, norm.weights, p=p, scale=scale, tol=tol,
                max_iter=max_iter, method="hampel", criterion=criterion)
-    return _result("hampel", out, p, flag, cutoff, a, {"tuning": (a, b, c), "scale_kind": scale})
+    res = _result("hampel", out, p, flag, cutoff, a, {"tuning": (a, b, c), "scale_kind": scale})
+    return res.with_inference(_inference(A, out, p, norm, cov))
 
 
 def _mallows(
@@ -174,12 +194,17 @@ def _mallows(
     if not k > 0:
         raise InputError(f"Mallows tuning k must be positive, got {tuning!r}")
     _check_common(scale, flag, cutoff)
-    out = irls(A, y, Huber(k).weights, p=p, scale=scale, leverage=leverage, tol=tol,
+    norm = Huber(k)
+    out = irls(A, y, norm.weights, p=p, scale=scale, leverage=leverage, tol=tol,
                max_iter=max_iter, method=method, criterion=criterion)
     # a leverage recomputed at every step (callable) is filled in by the caller
     fixed_leverage = 1.0 if callable(leverage) else leverage
-    return _result(method, out, p, flag, cutoff, k,
-                   {"tuning": k, "scale_kind": scale, "leverage": fixed_leverage, **extras})
+    res = _result(method, out, p, flag, cutoff, k,
+                  {"tuning": k, "scale_kind": scale, "leverage": fixed_leverage, **extras})
+    if callable(leverage):
+        res.extras["outcome"] = out  # the caller adds the GM covariance at the final leverage
+        return res
+    return res.with_inference(_inference(A, out, p, norm, "H1", leverage))
 
 
 THESIS_MALLOWS_K = 1.8
@@ -230,7 +255,8 @@ def mallows(
     res.weights = np.where(p > 0, res.weights * final, 0.0)
     res.extras["leverage"] = final
     res.extras["redundancy_numbers"] = final**2
-    return res
+    out = res.extras.pop("outcome")
+    return res.with_inference(_inference(A, out, p, Huber(float(k)), "H1", final))
 
 
 def design_columns(A: np.ndarray) -> np.ndarray:

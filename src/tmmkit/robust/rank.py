@@ -37,6 +37,7 @@ from scipy.optimize import linprog
 
 from tmmkit.adjustment.gauss_markov import wls
 from tmmkit.errors import InputError, NumericalError, SingularMatrixError
+from tmmkit.robust.inference import Inference, rank_covariance, rank_tau_star
 from tmmkit.robust.irls import check_inputs, check_iteration_options, snap_zero, zero_tolerance
 from tmmkit.robust.result import RobustResult
 from tmmkit.robust.scale import mad
@@ -201,6 +202,7 @@ def rank(
 
     ``extras``: ``dispersion`` (D at the estimate), ``u``, ``exact`` (True when solved by LP),
     ``intercept_shift`` (median shift applied, or None without intercept direction).
+    ``cov_params``: Rfit's tau-based covariance (:func:`tmmkit.robust.inference.rank_covariance`).
     """
     A, y, p = check_inputs(A, y, weights)
     check_iteration_options(tol, max_iter)
@@ -245,6 +247,10 @@ def rank(
     else:  # more than half the residuals equal: those off the common value are outliers
         u[used] = np.where(centred != 0, np.copysign(np.inf, centred), 0.0)
     outliers = np.abs(u) > cutoff
+    if scores == "wilcoxon":
+        inference = rank_covariance(Au, eu, t is not None)
+    else:  # L1: tau_s^2 (A'A)^-1, tau_s = 1 / (2 f(0)) (Hettmansperger & McKean 2011, sec 3.11)
+        inference = Inference(rank_tau_star(eu, n) ** 2 * np.linalg.inv(Au.T @ Au), "sign-tau")
     return RobustResult(
         method="rank",
         params=x,
@@ -263,4 +269,4 @@ def rank(
             "intercept_shift": shift,
             "cutoff": cutoff,
         },
-    )
+    ).with_inference(inference)

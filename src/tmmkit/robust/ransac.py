@@ -44,6 +44,7 @@ from scipy import stats
 from tmmkit.adjustment.gauss_markov import check_design, wls
 from tmmkit.errors import InputError, SingularMatrixError
 from tmmkit.robust.hooks import NO_HOOKS, ModelHooks
+from tmmkit.robust.inference import inlier_covariance
 from tmmkit.robust.lxs import fast_lts, lms_search, resolve_h
 from tmmkit.robust.result import RobustResult
 from tmmkit.robust.scale import lms_scale
@@ -241,7 +242,7 @@ def ransac(
     res_w = yw - Aw @ params
     dof = int(inliers.sum()) - n
     s_fit = float(np.sqrt(np.sum(res_w[inliers] ** 2) / dof)) if dof > 0 else 0.0
-    return RobustResult(
+    res = RobustResult(
         method="ransac",
         params=params,
         residuals=y - A @ params,
@@ -263,3 +264,6 @@ def ransac(
             "reference_subset": np.asarray(best_ref),
         },
     )
+    if refit and hooks.fit is None:  # params are least squares on the inliers
+        res.with_inference(inlier_covariance(Aw, yw, params, inliers))
+    return res

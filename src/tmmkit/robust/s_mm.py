@@ -40,6 +40,7 @@ from scipy.optimize import brentq
 
 from tmmkit.adjustment.gauss_markov import solve_normal, wls
 from tmmkit.errors import InputError, SingularMatrixError
+from tmmkit.robust.inference import m_covariance, mm_covariance
 from tmmkit.robust.irls import (
     ConvergenceWarning,
     check_inputs,
@@ -327,7 +328,8 @@ def s_estimator(
     n_starts, n_refine, n_best, tol, max_iter, seed : FAST-S settings (see module docstring).
 
     ``extras``: ``u``, ``candidate_scales`` (the fully refined best candidates), ``c``, ``b``,
-    ``d``. Exact fit (more than half the data on one fit): ``scale`` 0 and every observation with
+    ``d``. ``cov_params``: the M sandwich H1 of the bisquare at c
+    (:func:`tmmkit.robust.inference.m_covariance`); None for an exact fit. Exact fit (more than half the data on one fit): ``scale`` 0 and every observation with
     a non-zero residual flagged.
     """
     A, y, p = check_inputs(A, y, weights)
@@ -344,8 +346,11 @@ def s_estimator(
     if not conv:
         warnings.warn(f"s: refinement did not converge in {max_iter} iterations",
                       ConvergenceWarning, stacklevel=2)
-    return _outcome("s", A, y, p, x, s, c, cut, it, conv,
-                    {"candidate_scales": cand, "c": c, "b": bb, "d": d, "variant": variant})
+    res = _outcome("s", A, y, p, x, s, c, cut, it, conv,
+                   {"candidate_scales": cand, "c": c, "b": bb, "d": d, "variant": variant})
+    if s > 0:
+        res.with_inference(m_covariance(A, res.residuals, s, Bisquare(c), p=p))
+    return res
 
 
 def mm_estimator(
@@ -368,7 +373,9 @@ def mm_estimator(
     ``variant="standard"``: the scale stays the S scale (Yohai 1987, robustbase lmrob);
     ``"thesis"``: S with c = 1.547, K = 0.199, d = m, and the M-step re-estimates the scale at
     every iteration (M-scale, c = 1.547, K = 0.199), cut-off 1. ``cutoff`` default 2.5.
-    ``extras``: ``u``, ``s_params``, ``s_scale``, ``s_iterations``.
+    ``extras``: ``u``, ``s_params``, ``s_scale``, ``s_iterations``. ``cov_params``: robustbase
+    lmrob's ``.vcov.avar1`` (:func:`tmmkit.robust.inference.mm_covariance`; the thesis variant:
+    the M sandwich H1).
     """
     if not (np.isfinite(tuning) and tuning > 0):
         raise InputError(f"MM tuning c must be positive, got {tuning!r}")
@@ -390,5 +397,11 @@ def mm_estimator(
         scale = S.scale
     out = irls(A, y, Bisquare(tuning).weights, p=p, scale=scale, x0=S.params,
                tol=tol, max_iter=max_iter, method="mm")
-    return _outcome("mm", A, y, p, out.params, out.scale, tuning, cut, out.iterations,
-                    out.converged, extras)
+    res = _outcome("mm", A, y, p, out.params, out.scale, tuning, cut, out.iterations,
+                   out.converged, extras)
+    if variant == "thesis":  # the scale is re-estimated: the plain M sandwich
+        inference = m_covariance(A, res.residuals, out.scale, Bisquare(tuning), p=p)
+    else:
+        inference = mm_covariance(A, res.residuals, S.residuals, S.scale, tuning, S.extras["c"],
+                                  p=p)
+    return res.with_inference(inference)
