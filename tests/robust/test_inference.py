@@ -2,13 +2,13 @@
 against their peers.
 
 References: statsmodels RLM (HuberT, scale MAD about zero, run to 1e-12); R 4.2 robustbase 0.95
-(lmrob's ``.vcov.avar1`` and summary.lts of ltsReg, made by scripts/r_inference_refs.R into
+(lmrob's ``.vcov.avar1`` for MM, ``.vcov.w`` for S, and summary.lts of ltsReg, made by scripts/r_inference_refs.R into
 tests/robust/data/r_inference.json); statsmodels OLS on the same inliers; a seeded Monte Carlo of
 the rank estimator (Rfit is not packaged for Debian).
 
 Measured (this machine): Huber H1/H2/H3 se equal statsmodels' to <= 3e-12 relative on all 9 sets;
 MM se equal lmrob's to <= 1.0e-5 relative (delivery; lmrob stops its IRWLS at 1e-7), <= 2e-6 on
-the others; the LS-on-inliers formula at ltsReg's weights equals summary.lts to <= 1.4e-9; the
+the others; S se equal lmrob(method = "S")'s to <= 8.1e-6; the LS-on-inliers formula at ltsReg's weights equals summary.lts to <= 1.4e-9; the
 rank se are 3-14 % above the Monte Carlo spread at m = 40 (Koul-Sievers-McKean's tau is
 conservative in small samples).
 """
@@ -85,6 +85,16 @@ def test_mm_covariance_equals_lmrob(shared_data, name):
 
 
 @pytest.mark.parametrize("name", DATASETS)
+def test_s_covariance_equals_lmrob_s(shared_data, name):
+    A, y, _ = load(shared_data, name)
+    ref = R_REFS[name]["lmrob_s"]
+    ours = fit(A, y, "s")
+    assert ours.scale <= ref["scale"] * (1 + 1e-6)
+    assert ours.cov_kind == "lmrob-vcov-w"
+    assert rel(ours.bse, ref["se"]) <= 5e-5  # measured <= 8.1e-6 (delivery)
+
+
+@pytest.mark.parametrize("name", DATASETS)
 def test_inlier_covariance_equals_summary_lts(shared_data, name):
     """LS on ltsReg's reweighted inliers (its weights and coefficients): summary.lts's se."""
     A, y, _ = load(shared_data, name)
@@ -156,6 +166,20 @@ def test_every_method_reports_a_covariance_in_dict_and_json(shared_data):
         assert len(d["bse"]) == 4 and len(d["cov_params"]) == 4 and d["cov_kind"], method
     ls = fit(A, y, "ls")
     np.testing.assert_allclose(ls.bse, ls.extras["std_params"], rtol=1e-14)
+
+
+def test_undefined_covariance_is_nan_never_an_exception():
+    rng = np.random.default_rng(5)
+    for m in (4, 5):  # m = n, m = n + 1: no or one degree of freedom
+        A = np.column_stack([np.ones(m), rng.normal(size=(m, 3))])
+        y = rng.normal(size=m)
+        for method in ("rank", "huber", "hampel", "mallows", "ls"):
+            r = fit(A, y, method)
+            assert r.bse is None or r.bse.shape == (4,), method
+        assert np.all(np.isnan(fit(A, y, "rank", scores="sign").bse)) or m > 4
+    # every residual beyond Huber's corner: psi' = 0 everywhere
+    inf = m_covariance(np.ones((5, 1)), np.full(5, 10.0), 1.0, Huber(1.0))
+    assert np.all(np.isnan(inf.cov_params))
 
 
 def test_intervals_and_bad_options(shared_data):

@@ -14,8 +14,13 @@ standardised residuals at the method's scale s). ``cov_params`` is in the units 
 - Mallows GM (leverage weights l_i): the GM sandwich (Hampel et al. 1986, sec 6.3; Maronna,
   Martin & Yohai 2006, sec 5.11) s^2 m/(m - n) M^-1 Q M^-1 with M = X' diag(l psi'(u)) X and
   Q = X' diag(l^2 psi(u)^2) X.
-- S: the M sandwich H1 of its own bisquare psi (c = 1.54764) at the S residuals (the asymptotic
-  form of Rousseeuw & Yohai 1984 with statsmodels' small-sample factor K).
+- S: robustbase's ``.vcov.w`` (lmrob's covariance of an S fit, its defaults: Huber's correction,
+  empirical factor, "mn.vc" degrees of freedom) with the bisquare psi of the S-scale
+  (c = 1.54764) and w = psi(u)/u, the S fit's robustness weights:
+
+    V = s^2 mean(w) m/(m - n) [mean psi^2 / (mean psi')^2] K^2 (X' diag(w) X)^-1,
+
+  K as above (the asymptotic form of Rousseeuw & Yohai 1984 with small-sample corrections).
 - MM: robustbase's ``.vcov.avar1`` (lmrob's default; Croux, Dhaene & Hoorelbeke 2003), which
   accounts for the S scale: with u = r/s, u0 = r0/s (r0 the S residuals), psi of the MM bisquare
   (c = 4.685061), chi = rho_S / rho_S(inf) (c = 1.54764) and b = 1/2,
@@ -83,7 +88,8 @@ class Inference:
 
 def _undefined_as_nan(kind: str) -> Callable:
     """A covariance that the fit leaves undefined (every psi' = 0, a singular weighted normal
-    matrix) is a matrix of NaN (printed "-", JSON null), never an exception."""
+    matrix, no degree of freedom left) is a matrix of NaN (printed "-", JSON null), never an
+    exception; bad options (:class:`InputError`) still raise."""
 
     def wrap(func: Callable[..., Inference]) -> Callable[..., Inference]:
         @functools.wraps(func)
@@ -91,7 +97,9 @@ def _undefined_as_nan(kind: str) -> Callable:
             try:
                 with np.errstate(divide="raise", invalid="raise"):
                     return func(A, *args, **kwargs)
-            except (ZeroDivisionError, FloatingPointError, np.linalg.LinAlgError):
+            except InputError:
+                raise
+            except (ZeroDivisionError, FloatingPointError, ValueError, np.linalg.LinAlgError):
                 n = np.asarray(A).shape[1]
                 return Inference(np.full((n, n), np.nan), kind)
 
@@ -138,6 +146,21 @@ def m_covariance(
         else:
             cov = ss / K * W_inv @ (X.T @ X) @ W_inv
     return Inference(cov, f"{norm.name}-{kind}")
+
+
+@_undefined_as_nan("lmrob-vcov-w")
+def vcov_w(
+    A: np.ndarray, e: np.ndarray, scale: float, norm: Norm, *, p: np.ndarray | None = None
+) -> Inference:
+    """robustbase's ``.vcov.w`` with lmrob's defaults for an S fit (module docstring)."""
+    X, r = _used(A, e, p)
+    m, n = X.shape
+    u = r / scale
+    w, psi, d = norm.weights(u), norm.psi(u), norm.psi_deriv(u)
+    md2 = float(np.mean(d)) ** 2
+    K = 1.0 + n / m * float(np.var(d)) / md2
+    factor = float(np.mean(w)) * m / (m - n) * float(np.mean(psi**2)) / md2 * K**2
+    return Inference(scale**2 * factor * np.linalg.inv((X * w[:, None]).T @ X), "lmrob-vcov-w")
 
 
 @_undefined_as_nan("mallows-GM")
@@ -305,6 +328,14 @@ def rank_covariance(
         g = N_inv @ X.sum(axis=0)
         cov = cov + (rank_tau_star(r, n) ** 2 - tau**2) / m * np.outer(g, g)
     return Inference(cov, "rank-tau")
+
+
+@_undefined_as_nan("sign-tau")
+def sign_covariance(A: np.ndarray, e: np.ndarray, *, p: np.ndarray | None = None) -> Inference:
+    """L1 (sign scores): tau_s^2 (X'X)^-1, tau_s = 1 / (2 f(0)) by Rfit's ``taustar``
+    (Hettmansperger & McKean 2011, sec 3.11)."""
+    X, r = _used(A, e, p)
+    return Inference(rank_tau_star(r, X.shape[1]) ** 2 * np.linalg.inv(X.T @ X), "sign-tau")
 
 
 def standard_errors(cov: np.ndarray) -> np.ndarray:

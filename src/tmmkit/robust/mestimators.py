@@ -234,7 +234,8 @@ def mallows(
     overrides k in both. ``RobustResult.weights`` is l_i min(1, k/|u|); ``extras["leverage"]``
     the final l_i; the outlier flag uses min(1, k/|u|) only. On the levelling network's
     one-outlier case the standard variant misses observation 1 (u = 1.95 < 2 at its fixed
-    point) and the thesis's finds it.
+    point) and the thesis's finds it. ``cov_params``: the GM sandwich at the final leverage
+    (:func:`tmmkit.robust.inference.gm_covariance`).
     """
     if variant not in ("standard", "thesis"):
         raise InputError(f"unknown Mallows variant {variant!r}; expected 'standard' or 'thesis'")

@@ -37,7 +37,7 @@ from scipy.optimize import linprog
 
 from tmmkit.adjustment.gauss_markov import wls
 from tmmkit.errors import InputError, NumericalError, SingularMatrixError
-from tmmkit.robust.inference import Inference, rank_covariance, rank_tau_star
+from tmmkit.robust.inference import rank_covariance, sign_covariance
 from tmmkit.robust.irls import check_inputs, check_iteration_options, snap_zero, zero_tolerance
 from tmmkit.robust.result import RobustResult
 from tmmkit.robust.scale import mad
@@ -249,8 +249,8 @@ def rank(
     outliers = np.abs(u) > cutoff
     if scores == "wilcoxon":
         inference = rank_covariance(Au, eu, t is not None)
-    else:  # L1: tau_s^2 (A'A)^-1, tau_s = 1 / (2 f(0)) (Hettmansperger & McKean 2011, sec 3.11)
-        inference = Inference(rank_tau_star(eu, n) ** 2 * np.linalg.inv(Au.T @ Au), "sign-tau")
+    else:
+        inference = sign_covariance(Au, eu)
     return RobustResult(
         method="rank",
         params=x,

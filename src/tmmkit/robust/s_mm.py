@@ -40,7 +40,7 @@ from scipy.optimize import brentq
 
 from tmmkit.adjustment.gauss_markov import solve_normal, wls
 from tmmkit.errors import InputError, SingularMatrixError
-from tmmkit.robust.inference import m_covariance, mm_covariance
+from tmmkit.robust.inference import m_covariance, mm_covariance, vcov_w
 from tmmkit.robust.irls import (
     ConvergenceWarning,
     check_inputs,
@@ -328,8 +328,8 @@ def s_estimator(
     n_starts, n_refine, n_best, tol, max_iter, seed : FAST-S settings (see module docstring).
 
     ``extras``: ``u``, ``candidate_scales`` (the fully refined best candidates), ``c``, ``b``,
-    ``d``. ``cov_params``: the M sandwich H1 of the bisquare at c
-    (:func:`tmmkit.robust.inference.m_covariance`); None for an exact fit. Exact fit (more than half the data on one fit): ``scale`` 0 and every observation with
+    ``d``. ``cov_params``: robustbase's ``.vcov.w`` as lmrob's S fit, with the bisquare at c
+    (:func:`tmmkit.robust.inference.vcov_w`); None for an exact fit. Exact fit (more than half the data on one fit): ``scale`` 0 and every observation with
     a non-zero residual flagged.
     """
     A, y, p = check_inputs(A, y, weights)
@@ -349,7 +349,7 @@ def s_estimator(
     res = _outcome("s", A, y, p, x, s, c, cut, it, conv,
                    {"candidate_scales": cand, "c": c, "b": bb, "d": d, "variant": variant})
     if s > 0:
-        res.with_inference(m_covariance(A, res.residuals, s, Bisquare(c), p=p))
+        res.with_inference(vcov_w(A, res.residuals, s, Bisquare(c), p=p))
     return res
 
 
