@@ -68,6 +68,7 @@ from tmmkit.robust.inference import inlier_covariance
 from tmmkit.robust.lxs import fast_lts, lms_search, resolve_h
 from tmmkit.robust.result import RobustResult
 from tmmkit.robust.subsets import check_rank, given_subset
+from tmmkit.robust.weights import check_weights
 
 
 def _inverse(As: np.ndarray) -> np.ndarray | None:
@@ -219,13 +220,7 @@ def forward_search(
     """
     A, y = check_design(A, y)
     m, n = A.shape
-    if weights is not None:
-        w = np.asarray(weights, dtype=float)
-        if w.shape != (m,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
-            raise InputError(f"weights must be {m} finite positive numbers")
-    else:
-        w = np.ones(m)
-    sw = np.sqrt(w)
+    sw = np.sqrt(check_weights(weights, m, zero_allowed=False))
     if m < n + 3:
         raise InputError(f"the Forward Search needs m >= n + 3 observations (m = {m}, n = {n})")
     check_rank(A * sw[:, None])

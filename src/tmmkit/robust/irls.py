@@ -35,6 +35,7 @@ import numpy as np
 from tmmkit.adjustment.gauss_markov import check_design, wls
 from tmmkit.errors import InputError, SingularMatrixError
 from tmmkit.robust.scale import robust_scale
+from tmmkit.robust.weights import check_weights
 
 WeightFunction = Callable[[np.ndarray], np.ndarray]
 """omega(u) = psi(u)/u, vectorised over the standardised residuals u."""
@@ -68,22 +69,12 @@ class IRLSOutcome:
     converged: bool
 
 
-def prepare_weights(weights: np.ndarray | None, m: int) -> np.ndarray:
-    """A priori weights p (m,), checked: finite, >= 0, at least one positive. Default ones."""
-    if weights is None:
-        return np.ones(m)
-    p = np.asarray(weights, dtype=float)
-    if p.shape != (m,) or not np.all(np.isfinite(p)) or np.any(p < 0):
-        raise InputError(f"weights must be {m} non-negative finite values")
-    return p
-
-
 def check_inputs(
     A: np.ndarray, y: np.ndarray, weights: np.ndarray | None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Validate A, y (via :func:`check_design`) and the a priori weights; returns (A, y, p)."""
     A, y = check_design(A, y)
-    p = prepare_weights(weights, A.shape[0])
+    p = check_weights(weights, A.shape[0], zero_allowed=True)
     if int((p > 0).sum()) < A.shape[1]:
         raise InputError(
             f"fewer observations with non-zero weight ({int((p > 0).sum())}) than unknowns "

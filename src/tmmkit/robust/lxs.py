@@ -58,6 +58,7 @@ from tmmkit.robust.inference import inlier_covariance
 from tmmkit.robust.result import RobustResult
 from tmmkit.robust.scale import lms_scale
 from tmmkit.robust.subsets import EXHAUSTIVE_LIMIT, candidate_fits, check_rank, random_subsets
+from tmmkit.robust.weights import check_weights
 
 CHUNK_ELEMENTS = 2_000_000
 """Residual matrices of (candidates x observations) are processed in chunks of this many cells."""
@@ -395,13 +396,7 @@ def _prepare(A, y, weights):
     m, n = A.shape
     if m <= n:
         raise InputError(f"need more observations (m = {m}) than unknowns (n = {n})")
-    if weights is None:
-        sw = np.ones(m)
-    else:
-        w = np.asarray(weights, dtype=float)
-        if w.shape != (m,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
-            raise InputError(f"weights must be {m} finite positive numbers")
-        sw = np.sqrt(w)
+    sw = np.sqrt(check_weights(weights, m, zero_allowed=False))
     Aw, yw = A * sw[:, None], y * sw
     check_rank(Aw)
     return A, y, Aw, yw, sw

@@ -49,6 +49,7 @@ from tmmkit.robust.lxs import fast_lts, lms_search, resolve_h
 from tmmkit.robust.result import RobustResult
 from tmmkit.robust.scale import lms_scale
 from tmmkit.robust.subsets import check_rank, given_subset, random_subsets, solve_subsets
+from tmmkit.robust.weights import check_weights
 
 DISTANCES = ("residual", "mahalanobis", "orthogonal")
 
@@ -131,9 +132,7 @@ def ransac(
     if start == "random" and hooks.fit is not None:
         raise InputError("random samples need the linear model: give the reference subset as "
                          "start with a fit hook")
-    sw = np.ones(m) if weights is None else np.sqrt(np.asarray(weights, dtype=float))
-    if sw.shape != (m,) or not np.all(np.isfinite(sw)) or np.any(sw <= 0):
-        raise InputError(f"weights must be {m} finite positive numbers")
+    sw = np.sqrt(check_weights(weights, m, zero_allowed=False))
     Aw, yw = A * sw[:, None], y * sw
     check_rank(Aw)
     rng = np.random.default_rng(seed)
