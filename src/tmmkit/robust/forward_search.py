@@ -43,7 +43,8 @@ per step is O(m n) for the residuals and leverages, not a refit.
 k = init ... m - 1, for the quantiles of :data:`~tmmkit.robust.fs_envelopes.QUANTILES`),
 ``entry_order`` (units in the order in which they last entered the subset),
 ``coef_trajectory`` (rows (k, b_k)), ``scale_trajectory`` (rows (k, s_k)), ``signal_m``,
-``stop_m``, ``init``, ``reason``, ``start`` and ``start_subset``.
+``stop_m``, ``init``, ``reason``, ``start`` and ``start_subset``. ``cov_params``: least squares
+on the units judged homogeneous (:func:`tmmkit.robust.inference.inlier_covariance`).
 """
 
 from __future__ import annotations
@@ -63,9 +64,11 @@ from tmmkit.robust.fs_envelopes import (
     t_signal,
 )
 from tmmkit.robust.hooks import NO_HOOKS, ModelHooks
+from tmmkit.robust.inference import inlier_covariance
 from tmmkit.robust.lxs import fast_lts, lms_search, resolve_h
 from tmmkit.robust.result import RobustResult
 from tmmkit.robust.subsets import check_rank, given_subset
+from tmmkit.robust.weights import check_weights
 
 
 def _inverse(As: np.ndarray) -> np.ndarray | None:
@@ -217,13 +220,7 @@ def forward_search(
     """
     A, y = check_design(A, y)
     m, n = A.shape
-    if weights is not None:
-        w = np.asarray(weights, dtype=float)
-        if w.shape != (m,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
-            raise InputError(f"weights must be {m} finite positive numbers")
-    else:
-        w = np.ones(m)
-    sw = np.sqrt(w)
+    sw = np.sqrt(check_weights(weights, m, zero_allowed=False))
     if m < n + 3:
         raise InputError(f"the Forward Search needs m >= n + 3 observations (m = {m}, n = {n})")
     check_rank(A * sw[:, None])
@@ -268,7 +265,8 @@ def forward_search(
         residuals = y - A @ res.params
     return RobustResult(method=res.method, params=res.params, residuals=residuals,
                         weights=(~outliers).astype(float), outliers=outliers, scale=res.scale,
-                        iterations=res.iterations, converged=res.converged, extras=ex)
+                        iterations=res.iterations, converged=res.converged, extras=ex,
+                        cov_params=res.cov_params, cov_kind=res.cov_kind, ci_df=res.ci_df)
 
 
 def _start_fit(Aw, yw, start, given, m0, n, h, n_subsets, exhaustive_limit, seed):
@@ -424,7 +422,7 @@ def _search(A, y, sw, start, given, m0, init, hooks, *, rule, t_prob, h, n_subse
             "start": start,
             "start_subset": ins0,
         },
-    )
+    ).with_inference(inlier_covariance(Aw, yw, params, ~outliers))
 
 
 def plot_monitoring(result: RobustResult, path: str | Path) -> Path:

@@ -36,6 +36,9 @@ without its small-sample factor, sqrt(objective / h / c) with the normal consist
 c = 1 - 2 (m/h) q phi(q), q = Phi^-1((h + m) / (2 m))), ``reweight_scale`` (S), ``n_subsets``,
 ``exhaustive`` (bool), ``cutoff``.
 
+``cov_params``: least squares on the inliers, s^2 (A_in' A_in)^-1 with s = ``scale``
+(:func:`tmmkit.robust.inference.inlier_covariance`, as robustbase's summary.lts; t intervals).
+
 A priori weights w are applied by whitening (rows of A and y times sqrt(w)); residuals are
 reported in the units of y.
 """
@@ -51,9 +54,11 @@ from scipy import stats
 
 from tmmkit.adjustment.gauss_markov import check_design, wls
 from tmmkit.errors import InputError, SingularMatrixError
+from tmmkit.robust.inference import inlier_covariance
 from tmmkit.robust.result import RobustResult
 from tmmkit.robust.scale import lms_scale
 from tmmkit.robust.subsets import EXHAUSTIVE_LIMIT, candidate_fits, check_rank, random_subsets
+from tmmkit.robust.weights import check_weights
 
 CHUNK_ELEMENTS = 2_000_000
 """Residual matrices of (candidates x observations) are processed in chunks of this many cells."""
@@ -391,13 +396,7 @@ def _prepare(A, y, weights):
     m, n = A.shape
     if m <= n:
         raise InputError(f"need more observations (m = {m}) than unknowns (n = {n})")
-    if weights is None:
-        sw = np.ones(m)
-    else:
-        w = np.asarray(weights, dtype=float)
-        if w.shape != (m,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
-            raise InputError(f"weights must be {m} finite positive numbers")
-        sw = np.sqrt(w)
+    sw = np.sqrt(check_weights(weights, m, zero_allowed=False))
     Aw, yw = A * sw[:, None], y * sw
     check_rank(Aw)
     return A, y, Aw, yw, sw
@@ -427,7 +426,7 @@ def _result(method, A, y, sw, Aw, yw, raw, objective, raw_scale, h, n_sub, exhau
         iterations=it,
         converged=True,
         extras=extras,
-    )
+    ).with_inference(inlier_covariance(Aw, yw, params, w))
 
 
 def lms(

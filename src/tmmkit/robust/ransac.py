@@ -44,10 +44,12 @@ from scipy import stats
 from tmmkit.adjustment.gauss_markov import check_design, wls
 from tmmkit.errors import InputError, SingularMatrixError
 from tmmkit.robust.hooks import NO_HOOKS, ModelHooks
+from tmmkit.robust.inference import inlier_covariance
 from tmmkit.robust.lxs import fast_lts, lms_search, resolve_h
 from tmmkit.robust.result import RobustResult
 from tmmkit.robust.scale import lms_scale
 from tmmkit.robust.subsets import check_rank, given_subset, random_subsets, solve_subsets
+from tmmkit.robust.weights import check_weights
 
 DISTANCES = ("residual", "mahalanobis", "orthogonal")
 
@@ -130,9 +132,7 @@ def ransac(
     if start == "random" and hooks.fit is not None:
         raise InputError("random samples need the linear model: give the reference subset as "
                          "start with a fit hook")
-    sw = np.ones(m) if weights is None else np.sqrt(np.asarray(weights, dtype=float))
-    if sw.shape != (m,) or not np.all(np.isfinite(sw)) or np.any(sw <= 0):
-        raise InputError(f"weights must be {m} finite positive numbers")
+    sw = np.sqrt(check_weights(weights, m, zero_allowed=False))
     Aw, yw = A * sw[:, None], y * sw
     check_rank(Aw)
     rng = np.random.default_rng(seed)
@@ -241,7 +241,7 @@ def ransac(
     res_w = yw - Aw @ params
     dof = int(inliers.sum()) - n
     s_fit = float(np.sqrt(np.sum(res_w[inliers] ** 2) / dof)) if dof > 0 else 0.0
-    return RobustResult(
+    res = RobustResult(
         method="ransac",
         params=params,
         residuals=y - A @ params,
@@ -263,3 +263,6 @@ def ransac(
             "reference_subset": np.asarray(best_ref),
         },
     )
+    if refit and hooks.fit is None:  # params are least squares on the inliers
+        res.with_inference(inlier_covariance(Aw, yw, params, inliers))
+    return res
