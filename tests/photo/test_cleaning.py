@@ -4,13 +4,14 @@ import numpy as np
 import pytest
 
 from tmmkit.frames.rotations import opk_from_matrix, rotation_angle
+from tmmkit.photo import cleaning
 from tmmkit.photo.cleaning import (
     clean_tiepoints,
     overlap_zones,
     pick_zone_points,
     spread_combinations,
 )
-from tmmkit.photo.synthetic import add_wrong_matches, synthetic_pair
+from tmmkit.photo.synthetic import add_wrong_matches, synthetic_pair, with_keypoint_noise
 from tmmkit.robust.fs_envelopes import mdr_envelopes
 
 
@@ -146,3 +147,25 @@ def test_cheirality_in_the_subset_criterion_rejects_the_planar_twin(method):
     r = clean_tiepoints(x1, x2, pair.c, sigmas=0.15, method=method, seed=8)
     assert np.degrees(rotation_angle(r.orientation.R.T @ pair.R)) < 1.0
     assert r.inliers.sum() >= 110 and np.sum(r.inliers & out) <= 5
+
+
+def test_relative_sigmas_normalise_the_robust_stages(monkeypatch):
+    # Six relief facades, noise that follows simulated keypoint sizes (2-40 px: sigmas
+    # 0.11-0.89 px), 30 % wrong matches, lms+ransac with the per-point sigmas. With the residuals
+    # of the robust stages divided by the relative sigmas no good point is flagged; on plain
+    # pixel residuals (the cleaning before) 13 good points are, every one of sigma > 0.4 px.
+    assert np.array_equal(cleaning.relative_sigmas(np.full((5, 4), 0.3)), np.ones(5))
+    flagged = {}
+    for normalised in (True, False):
+        if not normalised:
+            monkeypatch.setattr(cleaning, "relative_sigmas", lambda sig: np.ones(len(sig)))
+        good_flagged, large = 0, 0
+        for k in range(6):
+            pair = synthetic_pair(150, scene="relief", base="sideways", seed=500 + k)
+            pair, sig = with_keypoint_noise(pair, seed=600 + k)
+            x1, x2, out = add_wrong_matches(pair, 0.3, seed=700 + k)
+            r = cleaning.clean_tiepoints(x1, x2, pair.c, sigmas=sig, method="lms+ransac")
+            good_flagged += int(np.sum(~r.inliers & ~out))
+            large += int(np.sum(~r.inliers & ~out & (sig[:, 0] > 0.4)))
+        flagged[normalised] = (good_flagged, large)
+    assert flagged == {True: (0, 0), False: (13, 13)}

@@ -7,7 +7,7 @@ from tmmkit.errors import InputError
 from tmmkit.frames.rotations import rotation_angle
 from tmmkit.photo.matching import keypoint_sigmas, match_images, match_keypoints
 from tmmkit.photo.relor import relative_orientation
-from tmmkit.photo.synthetic import synthetic_pair
+from tmmkit.photo.synthetic import synthetic_pair, with_keypoint_noise
 
 
 def test_keypoint_sigmas_formula_and_bad_input():
@@ -41,6 +41,17 @@ def test_per_point_sigmas_weight_the_relative_orientation():
     rms_w, rms_u = np.sqrt(np.mean(np.square(e_w))), np.sqrt(np.mean(np.square(e_u)))
     assert rms_w == pytest.approx(0.0064, abs=5e-4) and rms_u == pytest.approx(0.0133, abs=1e-3)
     assert 0.9 < min(s0) and max(s0) < 1.15
+
+
+def test_synthetic_keypoint_noise_and_relief():
+    # the facade of issue 11: relief 0.4 m, noise of simulated keypoint sizes 2-40 px (frame 2
+    # within +-10 %: sigmas 0.108-0.97 px), normalised noise N(0, 1)
+    pair = synthetic_pair(2000, scene="relief", base="sideways", relief_m=0.4, seed=5)
+    noisy, sig = with_keypoint_noise(pair, seed=6)
+    assert sig.min() > 0.107 and sig.max() < 0.97
+    z = np.concatenate([noisy.xe1 - pair.xe1_true, noisy.xe2 - pair.xe2_true], axis=1) / sig
+    assert np.std(z) == pytest.approx(1.0, abs=0.02)
+    assert np.array_equal(noisy.xe1_true, pair.xe1_true) and noisy.noise_px == np.median(sig)
 
 
 def test_match_keypoints_on_kitti_frames(shared_data):

@@ -23,6 +23,11 @@
    the wind, a car: Fig 29) with their own RMS: single linkage on position and residual level.
 
 Residuals are |g| / |dg/dl| [px]: the length of the correction that makes a tie point coplanar.
+With per-point image sigmas the robust stages (the start, LMS/LTS, its scale S0 and cutoff,
+RANSAC's threshold) see each residual divided by the point's sigma relative to the median
+point's (:func:`relative_sigmas`): a residual of 1 px is then as unlikely for a point of sigma
+0.1 px as 4 px for one of 0.4 px. Thresholds stay in pixels of the median point; with equal
+sigmas the factors are all 1 and nothing changes.
 """
 
 from __future__ import annotations
@@ -159,6 +164,14 @@ def _spread_combinations(zone_of: tuple[int, ...], n_cols: int) -> np.ndarray:
     return out
 
 
+def relative_sigmas(sig: np.ndarray) -> np.ndarray:
+    """Each tie point's image sigma relative to the median point's (n,): the RMS of its four
+    sigmas ``sig`` (n, 4) [px] over their median. The cleaning divides the pixel residuals by it
+    (module docstring); exactly 1 for equal sigmas."""
+    s = np.sqrt(np.mean(np.square(sig), axis=1))
+    return s / np.median(s)
+
+
 def _robust_start(l: np.ndarray, c: float, sig: np.ndarray, seed: int):
     """(R, b) approximate values robust to wrong matches.
 
@@ -167,7 +180,8 @@ def _robust_start(l: np.ndarray, c: float, sig: np.ndarray, seed: int):
     base along x and along z. Each is refined by
     a few iteratively reweighted Gauss-Helmert steps (Tukey's biweight, c = 4.685 MAD:
     :func:`tmmkit.robust.s_mm.weight_bisquare`, :func:`tmmkit.robust.scale.mad0`) and scored
-    by the median residual of the points in front of both cameras; a candidate with markedly
+    by the median residual (over :func:`relative_sigmas`) of the points in front of both
+    cameras; a candidate with markedly
     fewer points in front loses (on a planar facade the twin solution puts about half of the
     points behind a camera).
     """
@@ -183,12 +197,13 @@ def _robust_start(l: np.ndarray, c: float, sig: np.ndarray, seed: int):
     if _mostly_planar(l[mask]):
         cands += [(np.eye(3), np.array([1.0, 0, 0])), (np.eye(3), np.array([0, 0, 1.0]))]
     scored = []
+    ws = relative_sigmas(sig)
     for R0, b0 in cands:
         try:
             ro = _irls(l, c, sig, R0, b0, rounds=2 if len(cands) == 1 else 3)
         except NumericalError:
             continue
-        res = CoplanarityModel(ro.param, c).point_residuals(ro.params, l)
+        res = CoplanarityModel(ro.param, c).point_residuals(ro.params, l) / ws
         front = ro.in_front
         scored.append((float(np.mean(front)), float(np.median(res[front])) if front.any()
                        else np.inf, ro))
@@ -217,10 +232,11 @@ def _irls(l, c, sig, R0, b0, rounds: int = 3):
     weight)."""
     R, b = R0, b0
     ro = None
+    ws = relative_sigmas(sig)
     for _ in range(rounds):
         param = parametrisation_for("asymmetric", "auto", b, 1.0)
         x = params_from_relative(param, R, b)
-        r = CoplanarityModel(param, c).point_residuals(x, l)
+        r = CoplanarityModel(param, c).point_residuals(x, l) / ws
         w = weight_bisquare(r / (mad0(r) + 1e-12), C_MM)
         w_sig = sig / np.sqrt(np.maximum(w, 1e-8))[:, None]
         ro = adjust(l, c, param, x, w_sig, max_iter=3)
@@ -246,13 +262,15 @@ def clean_tiepoints(
 
     xe1, xe2: image coordinates (xi, eta) [px, y up, from the principal point]; c [px].
     ``cutoff``: multiple of S0 beyond which LMS flags a point; ``ransac_threshold_px``: RANSAC
-    residual threshold (default ``cutoff`` x S0); ``h_fraction``: the LMS/LTS coverage
+    residual threshold (default ``cutoff`` x S0; pixels of the median point, the residuals being
+    divided by :func:`relative_sigmas`); ``h_fraction``: the LMS/LTS coverage
     h = floor(h_fraction n). The thesis's (and Rousseeuw's) default h = floor((n + p + 1)/2)
     breaks down at 50 % wrong matches; tmmkit's default 0.4 tolerates up to 60 % of wrong
     matches that do not agree with each other (they are random, as wrong matches are), at no
     cost in the final estimate, which is refitted. Image sigmas ``sigmas`` [px]: one value, (4,)
     or per point (n, 4) (e.g. :func:`tmmkit.photo.matching.keypoint_sigmas`); they weight the
-    adjustments and the Forward Search's linearised model.
+    adjustments and the Forward Search's linearised model, and scale the residuals of the
+    robust start, LMS/LTS and RANSAC (:func:`relative_sigmas`).
     """
     if method not in METHODS:
         raise InputError(f"cleaning method must be one of {', '.join(METHODS)}, got {method!r}")
@@ -266,6 +284,7 @@ def clean_tiepoints(
     if n < P + 2:
         raise InputError(f"the cleaning procedure needs at least {P + 2} tie points, got {n}")
     l, sig = check_tiepoints(xe1, xe2, sigmas)
+    ws = relative_sigmas(sig)
     rng = np.random.default_rng(seed)
     v1, v2 = image_vectors(xe1, c), image_vectors(xe2, c)
 
@@ -287,7 +306,7 @@ def clean_tiepoints(
     # clean subset is then within ~(start error)^2 of its solution), ranked on the zone points.
     xs = newton_step_common(param, v1[zp], v2[zp], combos, x0)
     finite = np.all(np.isfinite(xs), axis=1)
-    r_zone = subset_residuals(param, xs[finite], v1[zp], v2[zp], squared=True)
+    r_zone = subset_residuals(param, xs[finite], v1[zp], v2[zp], squared=True) / ws[zp] ** 2
     hz = max(P + 1, int(np.floor(h_fraction * len(zp))))
     # as np.nan_to_num(r_zone, nan=np.inf): undefined residuals rank last, infinite ones before
     r_zone = np.where(np.isnan(r_zone), np.inf, np.minimum(r_zone, _FLOAT_MAX))
@@ -298,7 +317,7 @@ def clean_tiepoints(
     if not np.any(ok):
         raise NumericalError("no 5-point subset could be solved: the tie points are degenerate")
     top, xt = top[ok], xt[ok]
-    r_all = subset_residuals(param, xt, v1, v2, squared=True)
+    r_all = subset_residuals(param, xt, v1, v2, squared=True) / ws**2
     # cheirality in the criterion: a tie point behind a camera under a subset's solution counts
     # as an infinite residual (on a planar facade the twin solution fits as well as the true one
     # but puts about half of the points behind a camera)
@@ -307,7 +326,7 @@ def clean_tiepoints(
     ibest = int(np.argmin(trimmed_criterion(r_all, h, kind)))
     best, x_ref = top[ibest], xt[ibest]
     n_solved = int(np.sum(finite))
-    res_ref = np.sqrt(subset_residuals(param, x_ref[None], v1, v2)[0] ** 2)
+    res_ref = np.sqrt(subset_residuals(param, x_ref[None], v1, v2)[0] ** 2) / ws
     s0 = lms_scale(res_ref, P)
     if not s0 > 0:
         s0 = float(np.median(res_ref)) or 1e-6
@@ -321,7 +340,7 @@ def clean_tiepoints(
     else:
         p_ref = parametrisation_for("asymmetric", "auto", b_ref, 1.0)
         x_ref = params_from_relative(p_ref, R_ref, b_ref)
-        hooks = coplanarity_hooks(l, c, sig, p_ref, x_ref)
+        hooks = coplanarity_hooks(l, c, sig, p_ref, x_ref, scale=ws)
         A0, y0 = hooks.linearise(x_ref)
         if stage == "ransac":
             thr = ransac_threshold_px if ransac_threshold_px is not None else cutoff * s0
@@ -393,7 +412,7 @@ RANSAC_REFITS = 19
 
 
 def coplanarity_hooks(l: np.ndarray, c: float, sig: np.ndarray, param: Parametrisation,
-                      x0: np.ndarray) -> ModelHooks:
+                      x0: np.ndarray, scale: np.ndarray | None = None) -> ModelHooks:
     """The coplanarity model for the robust engines (:mod:`tmmkit.robust.hooks`).
 
     - ``linearise(x)``: condition i, g_i(x + dx) ~ g_i + a_i dx with the variance
@@ -402,13 +421,15 @@ def coplanarity_hooks(l: np.ndarray, c: float, sig: np.ndarray, param: Parametri
       estimate itself; the residual of a tie point is then g_i / sqrt(M_i) (unit variance).
     - ``fit(mask)``: the Gauss-Helmert adjustment (:func:`tmmkit.photo.relor.adjust`) of those tie
       points in ``param``, from the previous fit (first: x0).
-    - ``distances(x)``: |g| / |dg/dl| [px] of every tie point (module docstring).
+    - ``distances(x)``: |g| / |dg/dl| [px] of every tie point (module docstring), divided by
+      ``scale`` (n,) when given (:func:`relative_sigmas`).
     - ``unit_valid(x)``: cheirality, the tie points in front of both cameras.
     """
     model = CoplanarityModel(param, c)
     v1, v2 = image_vectors(l[:, :2], c), image_vectors(l[:, 2:], c)
     var_l = sig**2
     last = [np.asarray(x0, dtype=float)]
+    div = 1.0 if scale is None else np.asarray(scale, dtype=float)
 
     def linearise(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         g = model.conditions(x, l)
@@ -422,7 +443,7 @@ def coplanarity_hooks(l: np.ndarray, c: float, sig: np.ndarray, param: Parametri
 
     return ModelHooks(
         linearise=linearise, fit=fit,
-        distances=lambda x: model.point_residuals(x, l),
+        distances=lambda x: model.point_residuals(x, l) / div,
         unit_valid=lambda x: in_front(*param.relative(x), v1, v2),
     )
 

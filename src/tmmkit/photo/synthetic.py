@@ -4,7 +4,9 @@ Frame 1 is the model frame (x right, y up, z towards the viewer); camera 2 sits 
 rotation R (common convention of :mod:`tmmkit.photo.relor`). Scenes:
 
 - ``random``: points at random depths (0.5 - 2 x the reference distance) over the whole image;
-- ``relief``: a facade (plane) with relief of +-15 % of its distance (balconies, recesses);
+- ``relief``: a facade (plane) with relief of +-15 % of its distance (balconies, recesses:
+  :data:`RELIEF_FRACTION`), or of ``relief_m`` in all (each point off the plane along its ray
+  by up to +-relief_m / 2, e.g. 0.4 m: windows and sills);
 - ``planar``: a single plane (a flat facade), the critical case of the essential matrix.
 
 With the sideways base the facade faces the camera; with the forward base it is a side wall of
@@ -22,6 +24,9 @@ import numpy as np
 
 from tmmkit.errors import InputError
 from tmmkit.frames.rotations import matrix_from_opk
+
+RELIEF_FRACTION = 0.15
+"""Relief of the ``relief`` scene without ``relief_m``: depths off the plane by up to +-15 %."""
 
 
 @dataclass
@@ -55,9 +60,14 @@ def synthetic_pair(
     distance: float = 15.0,
     base_length: float = 1.5,
     rot_deg: tuple[float, float, float] | None = None,
+    relief_m: float | None = None,
     seed: int = 0,
 ) -> SyntheticPair:
-    """A pair of frames with n tie points visible in both (see the module docstring)."""
+    """A pair of frames with n tie points visible in both (see the module docstring).
+
+    ``relief_m`` [m]: the ``relief`` scene's depth range off the plane (default +-15 % of the
+    depth, :data:`RELIEF_FRACTION`).
+    """
     if scene not in ("random", "relief", "planar") or base not in ("sideways", "forward"):
         raise InputError("scene must be random, relief or planar; base sideways or forward")
     rng = np.random.default_rng(seed)
@@ -86,8 +96,10 @@ def synthetic_pair(
             # plane normal . X = -distance (X = depth * d): depth = -distance / (normal . d)
             with np.errstate(divide="ignore"):
                 depth = -offset / (d @ normal)
-            if scene == "relief":
-                depth = depth * (1.0 + rng.uniform(-0.15, 0.15, m))
+            if scene == "relief" and relief_m is None:
+                depth = depth * (1.0 + rng.uniform(-RELIEF_FRACTION, RELIEF_FRACTION, m))
+            elif scene == "relief":
+                depth = depth + rng.uniform(-0.5, 0.5, m) * relief_m
             depth = np.where(depth < 4 * distance, depth, -1.0)
         X = d * depth[:, None]
         v2 = (X - b) @ R  # R' (X - b)
@@ -131,3 +143,31 @@ def add_wrong_matches(pair: SyntheticPair, fraction: float, seed: int = 0,
     out = np.zeros(n, dtype=bool)
     out[idx] = True
     return pair.xe1.copy(), xe2, out
+
+
+KEYPOINT_SIZES_PX = (2.0, 40.0)
+"""Range of the simulated keypoint sizes [px] (log-uniform; SIFT's sizes on real frames)."""
+
+
+def with_keypoint_noise(pair: SyntheticPair, seed: int = 0,
+                        sizes_px: tuple[float, float] = KEYPOINT_SIZES_PX
+                        ) -> tuple[SyntheticPair, np.ndarray]:
+    """The pair with new image noise that follows simulated keypoint sizes.
+
+    Each tie point gets a keypoint size, log-uniform in ``sizes_px`` [px], in frame 2 within
+    +-10 % of frame 1's (a feature keeps its scale between close frames), and Gaussian noise of
+    the image sigmas :func:`tmmkit.photo.matching.keypoint_sigmas` of those sizes. Returns
+    (pair with xe1, xe2 replaced and ``noise_px`` the median sigma, sigmas (n, 4) [px]).
+    """
+    from dataclasses import replace
+
+    from tmmkit.photo.matching import keypoint_sigmas
+
+    rng = np.random.default_rng(seed)
+    n = len(pair.xe1)
+    size1 = np.exp(rng.uniform(*np.log(sizes_px), n))
+    size2 = size1 * rng.uniform(0.9, 1.1, n)
+    sig = keypoint_sigmas(size1, size2)
+    e = sig * rng.normal(size=(n, 4))
+    return replace(pair, xe1=pair.xe1_true + e[:, :2], xe2=pair.xe2_true + e[:, 2:],
+                   noise_px=float(np.median(sig))), sig
