@@ -6,12 +6,27 @@ findEssentialMat + recoverPose (RANSAC, LMEDS, USAC_MAGSAC) on the same points.
    sideways, a random scene with a forward base, a planar facade seen sideways. Per method:
    rotation error [deg] against the truth (median, 95th percentile), precision and recall of the
    flagged wrong matches, CPU time per pair [ms].
-2. Real data: 50 consecutive pairs of KITTI odometry (frames 0-50 of kitti-odometry-seq1 in the
+2. The facade scene (issue 11): the relief facade seen sideways with 30 % wrong matches, 24
+   pairs per cell, with the relief of the ``relief`` scene (+-15 % of the 15 m distance) and with
+   0.4 m of relief, and two noise models: 0.15 px on every coordinate, or noise that follows a
+   simulated keypoint size (:func:`tmmkit.photo.synthetic.with_keypoint_noise`: sizes 2-40 px,
+   sigmas from :func:`tmmkit.photo.matching.keypoint_sigmas`), which tmmkit weights by and
+   OpenCV cannot. Routes: tmmkit lms+fs / lms+ransac with those sigmas, the same with one
+   sigma for all points (the median), lms+ransac with the residuals of its robust stages not
+   divided by the relative sigmas (the cleaning before that change), OpenCV RANSAC / LMEDS /
+   USAC_MAGSAC (pixels and K, threshold 1 px) and USAC_MAGSAC on normalised coordinates (the
+   earlier setup of this benchmark).
+3. Real data: 50 consecutive pairs of KITTI odometry (frames 0-50 of kitti-odometry-seq1 in the
    shared data folder: $TMMKIT_SHARED_DATA, else ../shared/data beside the repository), SIFT tie
    points, rotation error against the ground-truth poses.
 
+OpenCV gets pixel coordinates and the camera matrix K with a 1 px threshold, its documented
+use; on normalised coordinates with the threshold 1 px / c (this benchmark before issue 11's
+peers) USAC_MAGSAC lost most of its accuracy (facade scene: 0.12 vs 0.02 deg), the other
+methods are unaffected.
+
 Writes benchmarks/results/relor.json and benchmarks/results/relor.md. Run:
-    .venv/bin/python benchmarks/bench_relor.py [--trials 20] [--no-kitti]
+    .venv/bin/python benchmarks/bench_relor.py [--trials 20] [--facade-trials 24] [--no-kitti]
 """
 
 from __future__ import annotations
@@ -20,16 +35,18 @@ import argparse
 import json
 import os
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from tmmkit.frames.rotations import rotation_angle
+from tmmkit.photo import cleaning
 from tmmkit.photo.approx import opencv_to_photo
 from tmmkit.photo.cleaning import clean_tiepoints
 from tmmkit.photo.relor import relative_orientation
-from tmmkit.photo.synthetic import add_wrong_matches, synthetic_pair
+from tmmkit.photo.synthetic import add_wrong_matches, synthetic_pair, with_keypoint_noise
 
 OUT = Path(__file__).parent / "results"
 ROOT = Path(__file__).resolve().parents[1]
@@ -40,17 +57,21 @@ CV_METHODS = {"opencv RANSAC": cv2.RANSAC, "opencv LMEDS": cv2.LMEDS,
 TM_METHODS = ("lms+fs", "lms+ransac")
 
 
-def opencv_pose(xe1, xe2, c, method, threshold_px=1.0):
-    """findEssentialMat + recoverPose on normalised coordinates (OpenCV camera, y down)."""
-    n1 = np.column_stack([xe1[:, 0], -xe1[:, 1]]) / c
-    n2 = np.column_stack([xe2[:, 0], -xe2[:, 1]]) / c
-    E, mask = cv2.findEssentialMat(n1, n2, np.eye(3), method=method, prob=0.999,
-                                   threshold=threshold_px / c)
+def opencv_pose(xe1, xe2, c, method, threshold_px=1.0, normalised=False):
+    """findEssentialMat + recoverPose (OpenCV camera, y down) on pixel coordinates with the
+    camera matrix K (principal point at 0: xe are from it), or with ``normalised`` on
+    normalised coordinates with the threshold threshold_px / c."""
+    s = c if normalised else 1.0
+    n1 = np.column_stack([xe1[:, 0], -xe1[:, 1]]) / s
+    n2 = np.column_stack([xe2[:, 0], -xe2[:, 1]]) / s
+    K = np.diag([c / s, c / s, 1.0])
+    E, mask = cv2.findEssentialMat(n1, n2, K, method=method, prob=0.999,
+                                   threshold=threshold_px / s)
     if E is None or E.shape != (3, 3):
         if E is None:
             return None, None
         E = E[:3]
-    _, R, t, _ = cv2.recoverPose(E, n1, n2, np.eye(3), mask=mask.copy())
+    _, R, t, _ = cv2.recoverPose(E, n1, n2, K, mask=mask.copy())
     R2, _ = opencv_to_photo(R, t)
     return R2, mask.ravel().astype(bool)
 
@@ -105,6 +126,72 @@ def _score(s, R, R_true, flag, out, ms):
     s["rec"].append(tp / out.sum() if out.sum() else np.nan)
     s["fa"].append(np.sum(flag & ~out) / max(np.sum(~out), 1))
     s["ms"].append(ms)
+
+
+FACADE_WRONG = 0.3
+FACADE_CELLS = {  # (relief_m: None = the relief scene's +-15 %, keypoint-size noise)
+    "relief +-15 %, 0.15 px": (None, False),
+    "relief +-15 %, keypoint sigmas": (None, True),
+    "relief 0.4 m, 0.15 px": (0.4, False),
+    "relief 0.4 m, keypoint sigmas": (0.4, True),
+}
+
+
+@contextmanager
+def unnormalised_cleaning():
+    """The cleaning with its robust stages on plain pixel residuals (before relative_sigmas)."""
+    keep = cleaning.relative_sigmas
+    cleaning.relative_sigmas = lambda sig: np.ones(len(sig))
+    try:
+        yield
+    finally:
+        cleaning.relative_sigmas = keep
+
+
+def facade(trials: int, n: int = 150, sigma_px: float = 0.15) -> list[dict]:
+    """The facade scene of issue 11 (module docstring, 2.): per cell and route the rotation
+    errors [deg] of every pair, their median, RMS and max."""
+    rows = []
+    for cell, (relief_m, keypoint) in FACADE_CELLS.items():
+        err: dict[str, list[float]] = {}
+
+        def add(route, R, R_true, err=err):
+            err.setdefault(route, []).append(
+                180.0 if R is None else float(np.degrees(rotation_angle(R.T @ R_true))))
+
+        for k in range(trials):
+            pair = synthetic_pair(n, scene="relief", base="sideways", relief_m=relief_m,
+                                  seed=1000 * k + 7)
+            sig = sigma_px
+            if keypoint:
+                pair, sig = with_keypoint_noise(pair, seed=1000 * k + 9)
+            x1, x2, _ = add_wrong_matches(pair, FACADE_WRONG, seed=1000 * k + 8)
+            routes = {f"tmmkit {m}": (m, sig) for m in TM_METHODS}
+            if keypoint:
+                routes |= {f"tmmkit {m}, one sigma (median)": (m, float(np.median(sig)))
+                           for m in TM_METHODS}
+            for route, (m, s) in routes.items():
+                add(route, clean_tiepoints(x1, x2, pair.c, sigmas=s, method=m,
+                                           seed=k).orientation.R, pair.R)
+            if keypoint:
+                with unnormalised_cleaning():
+                    r = clean_tiepoints(x1, x2, pair.c, sigmas=sig, method="lms+ransac", seed=k)
+                add("tmmkit lms+ransac, residuals not normalised (before)", r.orientation.R,
+                    pair.R)
+            for m, code in CV_METHODS.items():
+                cv2.setRNGSeed(k)
+                add(m, opencv_pose(x1, x2, pair.c, code)[0], pair.R)
+            cv2.setRNGSeed(k)
+            add("opencv USAC_MAGSAC, normalised coordinates (before)",
+                opencv_pose(x1, x2, pair.c, cv2.USAC_MAGSAC, normalised=True)[0], pair.R)
+        for route, e in err.items():
+            a = np.array(e)
+            rows.append({"cell": cell, "wrong_fraction": FACADE_WRONG, "route": route,
+                         "pairs": trials, "median_rot_err_deg": float(np.median(a)),
+                         "rms_rot_err_deg": float(np.sqrt(np.mean(a**2))),
+                         "max_rot_err_deg": float(a.max()), "rot_err_deg": e})
+            print({k: v for k, v in rows[-1].items() if k != "rot_err_deg"})
+    return rows
 
 
 def no_outlier_timing(reps: int = 200):
@@ -175,6 +262,14 @@ def kitti():
 
 def markdown(res) -> str:
     out = ["# Relative orientation benchmark (generated by benchmarks/bench_relor.py)", ""]
+    if res.get("facade"):
+        out += [f"## Facade scene, {100 * FACADE_WRONG:.0f} % wrong matches "
+                f"({res['facade'][0]['pairs']} pairs per cell), rotation error [deg]", "",
+                "| cell | route | median | RMS | max |", "|---|---|---|---|---|"]
+        out += [f"| {r['cell']} | {r['route']} | {r['median_rot_err_deg']:.4f} | "
+                f"{r['rms_rot_err_deg']:.4f} | {r['max_rot_err_deg']:.4f} |"
+                for r in res["facade"]]
+        out.append("")
     out += ["## Per-pair cost, 150 tie points (CPU ms, median / min)", "",
             "| case | median | min |", "|---|---|---|"]
     out += [f"| {k} | {v['median_ms']:.2f} | {v['min_ms']:.2f} |" for k, v in res["timing"].items()]
@@ -204,11 +299,13 @@ def markdown(res) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=20)
+    ap.add_argument("--facade-trials", type=int, default=24)
     ap.add_argument("--no-kitti", action="store_true")
     args = ap.parse_args()
     if not args.no_kitti and not KITTI.exists():
         print(f"KITTI sample not found at {KITTI} (set TMMKIT_SHARED_DATA): its part is skipped")
-    res = {"timing": no_outlier_timing(), "synthetic": synthetic(args.trials),
+    res = {"timing": no_outlier_timing(), "facade": facade(args.facade_trials),
+           "synthetic": synthetic(args.trials),
            "kitti": None if args.no_kitti or not KITTI.exists() else kitti(),
            "opencv": cv2.__version__}
     OUT.mkdir(exist_ok=True)
