@@ -17,9 +17,13 @@ Figures:
   separately, with the relative scale carried through the common tie points (compared after
   the one scale factor that fits best);
 - triplet loop closures angle(R12 R23 R13') [deg] of tmmkit and of OpenCV's findEssentialMat
-  (LMEDS, RANSAC, USAC_MAGSAC; threshold 1 px, prob 0.999, RNG seeded) + recoverPose on the same
+  (LMEDS, RANSAC, USAC_MAGSAC; pixels and K, threshold 1 px, prob 0.999, RNG seeded; before
+  issue 11's peers on normalised coordinates, which cost USAC_MAGSAC) + recoverPose on the same
   tie points of the same three pairs, and those routes' rotation errors on the consecutive pairs;
 - the ORB + findEssentialMat + recoverPose baseline on its own ORB matches (bench_kitti_pairs);
+- pycolmap's calibrated two-view geometry (benchmarks/colmap_peer.py; dev extra, skipped with a
+  message without it) on the same tie points, RANSAC threshold 4 px (COLMAP's default) and
+  1 px, seeded: rotation and translation-direction errors and loop closures;
 - time: the pipeline's wall time end to end and its split (reading, matching, estimation).
 
 Writes benchmarks/results/imagery_kitti.json. Run:
@@ -38,19 +42,22 @@ import cv2
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
+import colmap_peer
 from bench_kitti_pairs import KITTI, errors_deg, load_kitti, orb_pose, summary, true_relative
+from bench_relor import opencv_pose
 
 from tmmkit.frames.rotations import rotation_angle
 from tmmkit.imagery.kitti import kitti_camera
 from tmmkit.imagery.sequence import chain, loop_closure_deg, run_sequence
 from tmmkit.io.trajectory import LocalFrame, Trajectory
-from tmmkit.photo.approx import opencv_to_photo
 
 OUT = Path(__file__).parent / "results"
 FPS = 10.0
 S = np.diag([1.0, -1.0, -1.0])
 CV_ROUTES = {"opencv LMEDS": cv2.LMEDS, "opencv RANSAC": cv2.RANSAC,
              "opencv USAC_MAGSAC": cv2.USAC_MAGSAC}
+COLMAP_ROUTES = {"pycolmap two-view geometry (4 px, default)": None,
+                 "pycolmap two-view geometry 1 px": 1.0}
 
 
 def truth_track(poses: np.ndarray) -> Trajectory:
@@ -61,16 +68,19 @@ def truth_track(poses: np.ndarray) -> Trajectory:
 
 
 def cv_rotation(pair, c: float, method: int, seed: int) -> np.ndarray | None:
-    """R2 (tmmkit's convention) of OpenCV's route on a pair's tie points."""
-    n1 = np.column_stack([pair.xe1[:, 0], -pair.xe1[:, 1]]) / c
-    n2 = np.column_stack([pair.xe2[:, 0], -pair.xe2[:, 1]]) / c
+    """R2 (tmmkit's convention) of OpenCV's route on a pair's tie points (pixels and K,
+    threshold 1 px: benchmarks/bench_relor.py's ``opencv_pose``)."""
     cv2.setRNGSeed(seed)
-    E, mask = cv2.findEssentialMat(n1, n2, np.eye(3), method=method, prob=0.999,
-                                   threshold=1.0 / c)
-    if E is None or E.shape[0] < 3:
-        return None
-    _, R, t, _ = cv2.recoverPose(E[:3], n1, n2, np.eye(3), mask=mask)
-    return opencv_to_photo(R, t)[0]
+    return opencv_pose(pair.xe1, pair.xe2, c, method)[0]
+
+
+def colmap_pose(pair, cam, colmap_cam, max_error_px, seed: int):
+    """(R2, unit b) of pycolmap's two-view geometry on a pair's tie points, or (None, None)."""
+    uv1 = np.column_stack([pair.xe1[:, 0] + cam.cx, cam.cy - pair.xe1[:, 1]])
+    uv2 = np.column_stack([pair.xe2[:, 0] + cam.cx, cam.cy - pair.xe2[:, 1]])
+    kw = {} if max_error_px is None else {"max_error_px": max_error_px}
+    out = colmap_peer.two_view_geometry(uv1, uv2, colmap_cam, seed=seed, **kw)
+    return (None, None) if out is None else out[:2]
 
 
 def drift(poses_est, poses_true, fit_scale: bool) -> dict:
@@ -97,8 +107,14 @@ def run() -> dict:
     wall = time.perf_counter() - t0
     idx = [c.frame.index for c in res.kept]
     rot, direc = [], []
-    cv_rot = {r: [] for r in CV_ROUTES}
-    cvR = {r: [] for r in CV_ROUTES}
+    colmap = COLMAP_ROUTES if colmap_peer.AVAILABLE else {}
+    if not colmap_peer.AVAILABLE:
+        print(colmap_peer.MISSING)
+    else:
+        colmap_cam = colmap_peer.camera(cam.focal_px, cam.cx, cam.cy, cam.width, cam.height)
+    cv_rot = {r: [] for r in (*CV_ROUTES, *colmap)}
+    cv_dir = {r: [] for r in colmap}
+    cvR = {r: [] for r in (*CV_ROUTES, *colmap)}
     for k, p in enumerate(res.pairs):
         R_true, b_true = true_relative(poses, idx[k], idx[k + 1])
         er, et = errors_deg(p.cleaning.orientation.R, p.cleaning.orientation.b, R_true, b_true)
@@ -109,11 +125,20 @@ def run() -> dict:
             cvR[name].append(R)
             cv_rot[name].append(np.nan if R is None else
                                 float(np.degrees(rotation_angle(R.T @ R_true))))
+        for name, thr in colmap.items():
+            R, b = colmap_pose(p, cam, colmap_cam, thr, seed=k)
+            cvR[name].append(R)
+            er, et = (np.nan, np.nan) if R is None else errors_deg(R, b, R_true, b_true)
+            cv_rot[name].append(er)
+            cv_dir[name].append(et)
     loops = {"tmmkit": [t.loop_closure_deg for t in res.triplets]}
-    for name, method in CV_ROUTES.items():
+    for name in (*CV_ROUTES, *colmap):
         out = []
         for k, t in enumerate(res.triplets):
-            R13 = cv_rotation(t.pair13, cam.focal_px, method, seed=100_000 + k)
+            if name in colmap:
+                R13 = colmap_pose(t.pair13, cam, colmap_cam, colmap[name], seed=100_000 + k)[0]
+            else:
+                R13 = cv_rotation(t.pair13, cam.focal_px, CV_ROUTES[name], seed=100_000 + k)
             R12, R23 = cvR[name][k], cvR[name][k + 1]
             out.append(np.nan if R13 is None or R12 is None or R23 is None
                        else loop_closure_deg(R12, R23, R13))
@@ -144,6 +169,7 @@ def run() -> dict:
                                **{r: summary(v) for r, v in cv_rot.items()},
                                "opencv ORB (own matches)": summary(orb_rot)},
         "translation_direction_error_deg": {"tmmkit": summary(direc),
+                                            **{r: summary(v) for r, v in cv_dir.items()},
                                             "opencv ORB (own matches)": summary(orb_dir)},
         "loop_closure_deg": {r: summary([x for x in v if np.isfinite(x)])
                              for r, v in loops.items()},
@@ -151,7 +177,8 @@ def run() -> dict:
         "drift_relative_scale": drift(poses_rel, truth, fit_scale=True),
         "overlap": summary([p.link.overlap for p in res.pairs]),
         "per_pair": {"rotation_deg": rot, "translation_direction_deg": direc,
-                     **{f"rotation_deg {r}": v for r, v in cv_rot.items()}},
+                     **{f"rotation_deg {r}": v for r, v in cv_rot.items()},
+                     **{f"translation_direction_deg {r}": v for r, v in cv_dir.items()}},
         "per_triplet_loop_closure_deg": loops,
     }
 
@@ -167,7 +194,7 @@ def main() -> None:
     for key in ("rotation_error_deg", "translation_direction_error_deg", "loop_closure_deg"):
         print(key)
         for r, v in res[key].items():
-            print(f"  {r:28s} median {v['median']:.4f} max {v['max']:.4f}")
+            print(f"  {r:44s} median {v['median']:.4f} max {v['max']:.4f}")
     print("drift (track scale):", res["drift_track_scale"])
     print("drift (relative scale):", res["drift_relative_scale"])
 

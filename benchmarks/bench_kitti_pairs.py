@@ -20,11 +20,17 @@ Routes (all on the same frames):
   :func:`tmmkit.photo.matching.keypoint_sigmas` (from the keypoint sizes);
 - ``opencv ORB``: ORB (3000 features), brute-force Hamming matching with cross check,
   findEssentialMat (RANSAC, prob 0.999, threshold 1 px) and recoverPose with the camera matrix;
-  OpenCV's RNG seeded with the pair index.
+  OpenCV's RNG seeded with the pair index;
+- ``pycolmap ...`` (when pycolmap is installed: dev extra; else skipped with a message), see
+  benchmarks/colmap_peer.py: on tmmkit's tie points COLMAP's calibrated two-view geometry
+  (``estimate_calibrated_two_view_geometry``) with its default RANSAC threshold 4 px and with
+  1 px, and ``estimate_relative_pose`` + ``refine_relative_pose`` (1 px); on its own tie points
+  (COLMAP's SIFT and matcher, defaults) the two-view geometry with its defaults: pycolmap's own
+  route. RANSAC seeded with the pair index.
 
 Time per pair split into reading, matching and estimation (CPU seconds). Writes
 benchmarks/results/kitti_pairs.json. Run:
-    .venv/bin/python benchmarks/bench_kitti_pairs.py [--step 1]
+    .venv/bin/python benchmarks/bench_kitti_pairs.py [--step 1] [--no-colmap-own]
 """
 
 from __future__ import annotations
@@ -32,11 +38,15 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 from pathlib import Path
 
 import cv2
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+import colmap_peer
 
 from tmmkit.frames.rotations import rotation_angle
 from tmmkit.photo.approx import opencv_to_photo
@@ -56,6 +66,12 @@ TM_ROUTES = {
     "tmmkit lms+ransac keypoint sigmas": ("lms+ransac", True),
     "tmmkit lms+fs keypoint sigmas": ("lms+fs", True),
 }
+COLMAP_ROUTES = {  # on tmmkit's tie points: (function of colmap_peer, RANSAC threshold [px])
+    "pycolmap two-view geometry (4 px, default)": ("two_view_geometry", None),
+    "pycolmap two-view geometry 1 px": ("two_view_geometry", 1.0),
+    "pycolmap relative pose + refine 1 px": ("relative_pose", 1.0),
+}
+COLMAP_OWN = "pycolmap own route (COLMAP SIFT + matcher + two-view geometry)"
 
 
 def load_kitti(folder: Path = KITTI):
@@ -100,14 +116,26 @@ def summary(v: list[float]) -> dict:
             "p90": float(np.percentile(a, 90)), "max": float(np.max(a))}
 
 
-def run(step: int = 1) -> dict:
+def _score(rot, trans, name, R, b, R_true, b_true) -> None:
+    """Append a route's errors of one pair; a route that found no pose counts as 180 deg."""
+    er, et = (180.0, 180.0) if R is None else errors_deg(R, b, R_true, b_true)
+    rot[name].append(er)
+    trans[name].append(et)
+
+
+def run(step: int = 1, colmap_own: bool = True) -> dict:
     f, (cx, cy), poses, frames = load_kitti()
     K = np.array([[f, 0.0, cx], [0.0, f, cy], [0.0, 0.0, 1.0]])
-    routes = [*TM_ROUTES, "opencv ORB"]
+    colmap = dict(COLMAP_ROUTES) if colmap_peer.AVAILABLE else {}
+    if not colmap_peer.AVAILABLE:
+        print(colmap_peer.MISSING)
+    own = colmap_own and colmap_peer.AVAILABLE
+    routes = [*TM_ROUTES, "opencv ORB", *colmap, *([COLMAP_OWN] if own else [])]
     rot = {r: [] for r in routes}
     trans = {r: [] for r in routes}
     cpu = {r: [] for r in routes}
-    t_read, t_match, n_tp, n_orb, pairs = [], [], [], [], []
+    t_read, t_match, n_tp, n_orb, n_own, pairs = [], [], [], [], [], []
+    feats = {}
     for i in range(0, len(frames) - 1, step):
         t0 = time.process_time()
         a = cv2.imread(str(frames[i]), cv2.IMREAD_GRAYSCALE)
@@ -127,22 +155,42 @@ def run(step: int = 1) -> dict:
             t = time.process_time()
             ro = clean_tiepoints(xe1, xe2, f, sigmas=sig, method=method).orientation
             cpu[name].append(time.process_time() - t)
-            er, et = errors_deg(ro.R, ro.b, R_true, b_true)
-            rot[name].append(er)
-            trans[name].append(et)
+            _score(rot, trans, name, ro.R, ro.b, R_true, b_true)
         t = time.process_time()
         R, bb, k = orb_pose(a, b, K, seed=i)
         cpu["opencv ORB"].append(time.process_time() - t)
         n_orb.append(k)
-        er, et = errors_deg(R, bb, R_true, b_true)
-        rot["opencv ORB"].append(er)
-        trans["opencv ORB"].append(et)
+        _score(rot, trans, "opencv ORB", R, bb, R_true, b_true)
+        if colmap:
+            cam = colmap_peer.camera(f, cx, cy, a.shape[1], a.shape[0])
+        for name, (fn, thr) in colmap.items():
+            t = time.process_time()
+            kw = {} if thr is None else {"max_error_px": thr}
+            out = getattr(colmap_peer, fn)(m.uv1, m.uv2, cam, seed=i, **kw)
+            cpu[name].append(time.process_time() - t)
+            _score(rot, trans, name, *(out[:2] if out else (None, None)), R_true, b_true)
+        if own:
+            t = time.process_time()
+            for j, img in ((i, a), (i + 1, b)):
+                if j not in feats:
+                    feats[j] = colmap_peer.features(img)
+            ij = colmap_peer.own_matches(feats[i], feats[i + 1])
+            cam_c = colmap_peer.camera(f, cx, cy, a.shape[1], a.shape[0], colmap_pixels=True)
+            out = colmap_peer.two_view_geometry(colmap_peer.keypoint_xy(feats[i][0]),
+                                                colmap_peer.keypoint_xy(feats[i + 1][0]),
+                                                cam_c, seed=i, matches=ij)
+            feats.pop(i)
+            cpu[COLMAP_OWN].append(time.process_time() - t)
+            n_own.append(len(ij))
+            _score(rot, trans, COLMAP_OWN, *(out[:2] if out else (None, None)), R_true, b_true)
     return {
         "pairs": len(pairs),
         "frames": pairs,
         "opencv": cv2.__version__,
+        "pycolmap": colmap_peer.pycolmap.__version__ if colmap_peer.AVAILABLE else None,
         "median_tiepoints_sift": float(np.median(n_tp)),
         "median_matches_orb": float(np.median(n_orb)),
+        "median_matches_colmap_own": float(np.median(n_own)) if n_own else None,
         "cpu_s_per_pair": {"reading": float(np.median(t_read)),
                            "matching (SIFT)": float(np.median(t_match)),
                            **{f"estimation {r}": float(np.median(cpu[r])) for r in routes}},
@@ -154,11 +202,11 @@ def run(step: int = 1) -> dict:
 
 
 def table(res: dict) -> str:
-    out = [f"{'route':36s} {'rot median':>10s} {'rot max':>8s} {'dir median':>10s} "
+    out = [f"{'route':64s} {'rot median':>10s} {'rot max':>8s} {'dir median':>10s} "
            f"{'dir max':>8s}  [deg]"]
     for r, v in res["rotation_error_deg"].items():
         t = res["translation_direction_error_deg"][r]
-        out.append(f"{r:36s} {v['median']:10.4f} {v['max']:8.4f} {t['median']:10.3f} "
+        out.append(f"{r:64s} {v['median']:10.4f} {v['max']:8.4f} {t['median']:10.3f} "
                    f"{t['max']:8.3f}")
     return "\n".join(out)
 
@@ -166,10 +214,12 @@ def table(res: dict) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--step", type=int, default=1, help="use every step-th pair (default all)")
+    ap.add_argument("--no-colmap-own", action="store_true",
+                    help="skip pycolmap's own route (COLMAP SIFT + matching: ~13 s per pair)")
     args = ap.parse_args()
     if not KITTI.is_dir():
         raise SystemExit(f"KITTI sample not found at {KITTI} (set TMMKIT_SHARED_DATA)")
-    res = run(args.step)
+    res = run(args.step, colmap_own=not args.no_colmap_own)
     OUT.mkdir(exist_ok=True)
     (OUT / "kitti_pairs.json").write_text(json.dumps(res, indent=1))
     print(f"{res['pairs']} pairs, median {res['median_tiepoints_sift']:.0f} SIFT tie points, "
