@@ -161,6 +161,7 @@ def run() -> dict:
     return {
         "frames": len(res.frames), "kept": len(res.kept), "pairs": len(res.pairs),
         "pairs_oriented": sum(p.ok for p in res.pairs), "opencv": cv2.__version__,
+        "pycolmap": colmap_peer.pycolmap.__version__ if colmap_peer.AVAILABLE else None,
         "settings": {k: v for k, v in res.settings.items() if k != "gnss"},
         "median_tiepoints": float(np.median([len(p.matches) for p in res.pairs])),
         "median_inliers": float(np.median([p.cleaning.inliers.sum() for p in res.pairs])),
