@@ -41,7 +41,7 @@ def one_line(err: str) -> str:
         (
             ["--option", "h=abc"],
             "error: method 'huber' has no option 'h' (its options: tuning, scale, tol, max_iter, "
-            "flag, cutoff, criterion)",
+            "flag, cutoff, criterion, cov)",
         ),
         (["--option", "tuning=abc"], "error: method 'huber': --tuning expects numbers, got 'abc'"),
         (["--option", "tol=abc"], "error: method 'huber': option tol expects a number, got 'abc'"),

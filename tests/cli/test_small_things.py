@@ -173,7 +173,8 @@ def test_table_titles_name_the_file_and_do_not_break(capsys, tmp_path):
     src.write_text(Path(data.path("robust", "stackloss.csv")).read_text())
     code, out, err = run(capsys, "robust", "fit", src, "-m", "huber")
     assert code == 0, err
-    assert out.splitlines()[0].rstrip() == "huber on stackloss.csv: m = 21, n = 4"
+    assert out.splitlines()[0].rstrip() == (
+        "huber on stackloss.csv: m = 21, n = 4; covariance huber-H1, 95% intervals normal")
     code, out, err = run(capsys, "robust", "compare", src, "--methods", "ls,huber")
     assert code == 0, err
     assert out.splitlines()[0].rstrip() == "robust comparison on stackloss.csv"
