@@ -85,37 +85,21 @@ def _recorded_sqrt(P, method, S, rep, nrep, k):
 
 
 @jit(inline="always")
-def _loop_body(
-    f_rows,
-    jac_rows,
-    discretise,
-    ukf,
-    x0,
-    P0,
-    t,
-    t0,
-    kind,
-    z,
-    R,
-    valid,
-    meas,
-    noise_mode,
-    Qm,
-    Wm,
-    Wc,
-    eta,
-    sqrt_method,
-    redraw,
-    angle,
-    outs,
-):
+def _loop_body(f_rows, jac_rows, discretise, args):
     """The run loop of ``GaussianFilter.run`` for an EKF (``ukf`` False) or a UKF over the
     model whose row kernels are ``f_rows``, ``jac_rows`` and ``discretise`` (one loop per
-    model, :data:`LOOPS`, so that a run compiles only its model's kernels) with the measurement models j of type mtype[j] (:data:`MEAS_DIRECT`: the states
+    model, :data:`LOOPS`, so that a run compiles only its model's kernels). ``args`` is the
+    tuple (ukf, x0, P0, t, t0, kind, z, R, valid, meas, noise_mode, Qm, Wm, Wc, eta,
+    sqrt_method, redraw, angle, outs) of :func:`run_loop` (one argument: numba's inliner takes
+    no star-arguments, and CPython passes calls of more than 30 arguments as star-arguments):
+    the measurement models j of ``meas`` are of type mtype[j] (:data:`MEAS_DIRECT`: the states
     idx[j, :dims[j]]; else :func:`tmmkit.motion.kernels.measure_into` with mpar[j], mlev[j]),
-    angles at angs[j, :n_angs[j]]; gate[j], huber[j] their robust limits. ``noise_mode`` 0: Q = Qm; 1: Q = discretised G = Qm at the prior.
-    Writes the result arrays and the square-root repairs rep[i] = (epoch, code, clipped);
-    returns (error code, epoch, value, measurement model, number of repairs)."""
+    angles at angs[j, :n_angs[j]]; gate[j], huber[j] their robust limits. ``noise_mode`` 0:
+    Q = Qm; 1: Q = discretised G = Qm at the prior. Writes the result arrays ``outs`` and the
+    square-root repairs rep[i] = (epoch, code, clipped); returns (error code, epoch, value,
+    measurement model, number of repairs)."""
+    (ukf, x0, P0, t, t0, kind, z, R, valid, meas, noise_mode, Qm, Wm, Wc, eta, sqrt_method,
+     redraw, angle, outs) = args
     dims, idx, mtype, mpar, mlev, angs, n_angs, gate, huber = meas
     xs, Ps, xps, Pps, Cs, inn, Sout, nis_out, st, rep = outs
     n = x0.shape[0]
@@ -274,199 +258,27 @@ def _loop_body(
 
 
 @jit
-def _loop_cv(
-    ukf,
-    x0,
-    P0,
-    t,
-    t0,
-    kind,
-    z,
-    R,
-    valid,
-    meas,
-    noise_mode,
-    Qm,
-    Wm,
-    Wc,
-    eta,
-    sqrt_method,
-    redraw,
-    angle,
-    outs,
-):
+def _loop_cv(args):
     """:func:`_loop_body` of CV."""
-    return _loop_body(
-        cv_f_rows,
-        cv_jacobian_rows,
-        cv_discretise,
-        ukf,
-        x0,
-        P0,
-        t,
-        t0,
-        kind,
-        z,
-        R,
-        valid,
-        meas,
-        noise_mode,
-        Qm,
-        Wm,
-        Wc,
-        eta,
-        sqrt_method,
-        redraw,
-        angle,
-        outs,
-    )
+    return _loop_body(cv_f_rows, cv_jacobian_rows, cv_discretise, args)
 
 
 @jit
-def _loop_ctrv(
-    ukf,
-    x0,
-    P0,
-    t,
-    t0,
-    kind,
-    z,
-    R,
-    valid,
-    meas,
-    noise_mode,
-    Qm,
-    Wm,
-    Wc,
-    eta,
-    sqrt_method,
-    redraw,
-    angle,
-    outs,
-):
+def _loop_ctrv(args):
     """:func:`_loop_body` of CTRV."""
-    return _loop_body(
-        ctrv_f_rows,
-        ctrv_jacobian_rows,
-        ctrv_discretise,
-        ukf,
-        x0,
-        P0,
-        t,
-        t0,
-        kind,
-        z,
-        R,
-        valid,
-        meas,
-        noise_mode,
-        Qm,
-        Wm,
-        Wc,
-        eta,
-        sqrt_method,
-        redraw,
-        angle,
-        outs,
-    )
+    return _loop_body(ctrv_f_rows, ctrv_jacobian_rows, ctrv_discretise, args)
 
 
 @jit
-def _loop_act(
-    ukf,
-    x0,
-    P0,
-    t,
-    t0,
-    kind,
-    z,
-    R,
-    valid,
-    meas,
-    noise_mode,
-    Qm,
-    Wm,
-    Wc,
-    eta,
-    sqrt_method,
-    redraw,
-    angle,
-    outs,
-):
+def _loop_act(args):
     """:func:`_loop_body` of ACT."""
-    return _loop_body(
-        act_f_rows,
-        act_jacobian_rows,
-        act_discretise,
-        ukf,
-        x0,
-        P0,
-        t,
-        t0,
-        kind,
-        z,
-        R,
-        valid,
-        meas,
-        noise_mode,
-        Qm,
-        Wm,
-        Wc,
-        eta,
-        sqrt_method,
-        redraw,
-        angle,
-        outs,
-    )
+    return _loop_body(act_f_rows, act_jacobian_rows, act_discretise, args)
 
 
 @jit
-def _loop_ctra(
-    ukf,
-    x0,
-    P0,
-    t,
-    t0,
-    kind,
-    z,
-    R,
-    valid,
-    meas,
-    noise_mode,
-    Qm,
-    Wm,
-    Wc,
-    eta,
-    sqrt_method,
-    redraw,
-    angle,
-    outs,
-):
+def _loop_ctra(args):
     """:func:`_loop_body` of CTRA."""
-    return _loop_body(
-        ctra_f_rows,
-        ctra_jacobian_rows,
-        ctra_discretise,
-        ukf,
-        x0,
-        P0,
-        t,
-        t0,
-        kind,
-        z,
-        R,
-        valid,
-        meas,
-        noise_mode,
-        Qm,
-        Wm,
-        Wc,
-        eta,
-        sqrt_method,
-        redraw,
-        angle,
-        outs,
-    )
+    return _loop_body(ctra_f_rows, ctra_jacobian_rows, ctra_discretise, args)
 
 
 LOOPS = {CV_ID: _loop_cv, CTRV_ID: _loop_ctrv, ACT_ID: _loop_act, CTRA_ID: _loop_ctra}
@@ -589,7 +401,7 @@ def run_loop(plan: dict, seq, models, x0, P0, t0: float, out: dict) -> list[tupl
 
     K = len(seq)
     rep = np.zeros((K, 3), dtype=np.int64)
-    err, k, value, j, nrep = LOOPS[plan["mid"]](
+    err, k, value, j, nrep = LOOPS[plan["mid"]]((
         plan["ukf"],
         as_c(x0),
         as_c(P0),
@@ -611,7 +423,7 @@ def run_loop(plan: dict, seq, models, x0, P0, t0: float, out: dict) -> list[tupl
         plan["angle"],
         (out["x"], out["P"], out["x_pred"], out["P_pred"], out["cross"], out["innovation"],
          out["S"], out["nis"], out["status"], rep),
-    )
+    ))
     repairs = []
     for epoch, code, neg in rep[:nrep].tolist():
         check_sqrt(code, neg, epoch, repairs)

@@ -107,10 +107,7 @@ def _plots(folder: Path, rows: list[dict]) -> None:
         ax.set_title(col)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=6)
-    fig.tight_layout()
-    with atomic_path(folder / "error_vs_overlap.png") as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
+    _save(fig, folder / "error_vs_overlap.png")
     top = max((r["n_tp"] for r in ok), default=None)
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
     for r in ok:
@@ -126,11 +123,18 @@ def _plots(folder: Path, rows: list[dict]) -> None:
         ax.set_title(f"growth of eps_{c} ({top} tie points)")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=6)
+    _save(fig, folder / "error_vs_distance.png")
+
+
+
+def _save(fig, path: Path) -> None:
+    """Lay out, write atomically (PNG, 110 dpi) and close a figure."""
+    import matplotlib.pyplot as plt
+
     fig.tight_layout()
-    with atomic_path(folder / "error_vs_distance.png") as tmp:
+    with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
-
 
 def write_outputs(folder: str | Path, rows: list[dict], spec: SweepSpec) -> str:
     """Write every output of a sweep into ``folder``; returns the recommendation text."""
