@@ -18,6 +18,7 @@ from scipy.linalg import cho_solve_banded, cholesky_banded
 
 from tmmkit._jit import jit
 from tmmkit.errors import NumericalError
+from tmmkit.filters.kernels import all_finite, copy2, inverse_into, matmul_into
 from tmmkit.frames.rotations import lever_offset
 from tmmkit.gnss.spp import Epochs, sat_geometry
 from tmmkit.motion.angles import wrap
@@ -94,24 +95,36 @@ def _block_tridiagonal_inverse(D, U):
     symmetric block-tridiagonal matrix with diagonal blocks D and upper blocks U: forward
     Schur complements S_k = D_k - U_k-1' S_k-1^-1 U_k-1, then backward Sigma_k,k+1 = -S_k^-1
     U_k Sigma_k+1,k+1, Sigma_k,k = S_k^-1 - Sigma_k,k+1 (S_k^-1 U_k)' (compiled: a loop over
-    the epochs of small q x q products); ok False when an S_k is singular."""
+    the epochs of small q x q products by loops, not BLAS, whose shape-error paths cost
+    seconds of first-use compilation); ok False when an S_k is singular or not finite."""
     K, q = D.shape[0], D.shape[1]
     Sinv = np.empty_like(D)
-    Sk = D[0].copy()
-    for k in range(K):
-        if k:
-            Sk = D[k] - U[k - 1].T @ Sinv[k - 1] @ U[k - 1]
-        try:
-            Sinv[k] = np.linalg.inv(Sk)
-        except Exception:  # numba raises a generic LinAlgError
-            return Sinv, np.empty((0, q, q)), False
     diag = np.empty_like(D)
     off = np.empty((max(K - 1, 0), q, q))
-    diag[K - 1] = Sinv[K - 1]
+    Sk = np.empty((q, q))
+    G = np.empty((q, q))
+    T = np.empty((q, q))
+    copy2(D[0], Sk)
+    for k in range(K):
+        if k:
+            matmul_into(Sinv[k - 1], U[k - 1], G)  # S_k-1^-1 U_k-1
+            matmul_into(U[k - 1].T, G, T)
+            for i in range(q):
+                for j in range(q):
+                    Sk[i, j] = D[k, i, j] - T[i, j]
+        if not (all_finite(Sk) and inverse_into(Sk, Sinv[k])):
+            return Sinv, np.empty((0, q, q)), False
+    copy2(Sinv[K - 1], diag[K - 1])
     for k in range(K - 2, -1, -1):
-        G = Sinv[k] @ U[k]
-        off[k] = -G @ diag[k + 1]
-        diag[k] = Sinv[k] - off[k] @ G.T
+        matmul_into(Sinv[k], U[k], G)
+        matmul_into(G, diag[k + 1], T)
+        for i in range(q):
+            for j in range(q):
+                off[k, i, j] = -T[i, j]
+        matmul_into(off[k], G.T, T)
+        for i in range(q):
+            for j in range(q):
+                diag[k, i, j] = Sinv[k, i, j] - T[i, j]
     return diag, off, True
 
 
