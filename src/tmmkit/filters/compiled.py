@@ -84,22 +84,27 @@ def _recorded_sqrt(P, method, S, rep, nrep, k):
     return nrep
 
 
-@jit(inline="always")
-def _loop_body(f_rows, jac_rows, discretise, args):
-    """The run loop of ``GaussianFilter.run`` for an EKF (``ukf`` False) or a UKF over the
-    model whose row kernels are ``f_rows``, ``jac_rows`` and ``discretise`` (one loop per
-    model, :data:`LOOPS`, so that a run compiles only its model's kernels). ``args`` is the
-    tuple (ukf, x0, P0, t, t0, kind, z, R, valid, meas, noise_mode, Qm, Wm, Wc, eta,
-    sqrt_method, redraw, angle, outs) of :func:`run_loop` (one argument: numba's inliner takes
-    no star-arguments, and CPython passes calls of more than 30 arguments as star-arguments):
+# The names the run loop's body reads as compile-time constants: each loop of LOOPS binds its
+# model's kernels and its filter in its own globals (:func:`_specialised`); never used as such.
+_f_rows = _jac_rows = _discretise = None
+_UKF = _REDRAW = False
+
+
+def _loop_body(args):
+    """The run loop of ``GaussianFilter.run`` (the body of every loop of :data:`LOOPS`, never
+    called itself): an EKF (``_UKF`` False) or a UKF (redrawing the measurement points from the
+    prediction when ``_REDRAW``) over the model whose row kernels are ``_f_rows``, ``_jac_rows``
+    and ``_discretise``, all constants of the loop's globals, so that a loop compiles only its
+    model's kernels and its filter's branches. ``args`` is the tuple (x0, P0, t, t0, kind, z, R,
+    valid, meas, noise_mode, Qm, Wm, Wc, eta, sqrt_method, angle, outs) of :func:`run_loop`:
     the measurement models j of ``meas`` are of type mtype[j] (:data:`MEAS_DIRECT`: the states
     idx[j, :dims[j]]; else :func:`tmmkit.motion.kernels.measure_into` with mpar[j], mlev[j]),
     angles at angs[j, :n_angs[j]]; gate[j], huber[j] their robust limits. ``noise_mode`` 0:
     Q = Qm; 1: Q = discretised G = Qm at the prior. Writes the result arrays ``outs`` and the
     square-root repairs rep[i] = (epoch, code, clipped); returns (error code, epoch, value,
     measurement model, number of repairs)."""
-    (ukf, x0, P0, t, t0, kind, z, R, valid, meas, noise_mode, Qm, Wm, Wc, eta, sqrt_method,
-     redraw, angle, outs) = args
+    (x0, P0, t, t0, kind, z, R, valid, meas, noise_mode, Qm, Wm, Wc, eta, sqrt_method, angle,
+     outs) = args
     dims, idx, mtype, mpar, mlev, angs, n_angs, gate, huber = meas
     xs, Ps, xps, Pps, Cs, inn, Sout, nis_out, st, rep = outs
     n = x0.shape[0]
@@ -144,22 +149,22 @@ def _loop_body(f_rows, jac_rows, discretise, args):
         t_prev = t[k]
         if dt > 0.0:
             if noise_mode == 1:
-                discretise(x, dt, Qm, Q)
+                _discretise(x, dt, Qm, Q)
             else:
                 copy2(Qm, Q)
-            if ukf:
+            if _UKF:
                 nrep = _recorded_sqrt(P, sqrt_method, S, rep, nrep, k)
                 if nrep < 0:
                     return ERR_NONFINITE_COVARIANCE, k, 0.0, -1, -nrep - 1
                 sigma_points_into(x, S, eta, X)
                 step[0] = dt
-                f_rows(X, step, Y)  # as model.f(X, dt) of the Python loop
+                _f_rows(X, step, Y)  # as model.f(X, dt) of the Python loop
                 ukf_predict_moments(Y, S, Wm, Wc, eta, angle, Q, xp, D, Pp, C)
                 have_sig = True
             else:
                 step[0] = dt
-                jac_rows(x.reshape((1, n)), step, F.reshape((1, n, n)))
-                f_rows(x.reshape((1, n)), step, xp.reshape((1, n)))
+                _jac_rows(x.reshape((1, n)), step, F.reshape((1, n, n)))
+                _f_rows(x.reshape((1, n)), step, xp.reshape((1, n)))
                 ekf_covariance(F, P, Q, Pp, C)
         else:
             copy1(x, xp)
@@ -174,9 +179,9 @@ def _loop_body(f_rows, jac_rows, discretise, args):
             m = dims[j]
             typ = mtype[j]
             sel, zp, Pxz, HPH = sels[j], zps[j], Pxzs[j], HPHs[j]
-            if typ != MEAS_DIRECT and ukf:  # h nonlinear: the unscented transform
+            if _UKF and typ != MEAS_DIRECT:  # h nonlinear: the unscented transform
                 Z = Zs[j]
-                if redraw or not have_sig:  # points redrawn from the prediction (Saerkkae)
+                if _REDRAW or not have_sig:  # points redrawn from the prediction (Saerkkae)
                     nrep = _recorded_sqrt(Pp, sqrt_method, S, rep, nrep, k)
                     if nrep < 0:
                         return ERR_NONFINITE_COVARIANCE, k, 0.0, -1, -nrep - 1
@@ -196,7 +201,7 @@ def _loop_body(f_rows, jac_rows, discretise, args):
                 measure_jacobian_into(typ, mpar[j], mlev[j], xp, H)
                 matmul_into(Pp, H.T, Pxz)
                 matmul_into(H, Pxz, HPH)
-            elif ukf and not redraw and have_sig:  # the propagated points (Wan-van der Merwe)
+            elif _UKF and not _REDRAW and have_sig:  # the propagated points (Wan-van der Merwe)
                 Z = Zs[j]
                 for i in range(2 * n + 1):
                     for c in range(m):
@@ -227,7 +232,7 @@ def _loop_body(f_rows, jac_rows, discretise, args):
                 Rk,
                 angles[j],
                 True,
-                not ukf,
+                not _UKF,
                 Hs[j],
                 gate[j],
                 huber[j],
@@ -257,32 +262,42 @@ def _loop_body(f_rows, jac_rows, discretise, args):
     return ERR_NONE, -1, 0.0, -1, nrep
 
 
-@jit
-def _loop_cv(args):
-    """:func:`_loop_body` of CV."""
-    return _loop_body(cv_f_rows, cv_jacobian_rows, cv_discretise, args)
+FILTERS = {"ekf": (False, False), "ukf": (True, True), "ukf_propagated": (True, False)}
+"""Loop filter name -> (``_UKF``, ``_REDRAW``) of :func:`_loop_body`."""
 
 
-@jit
-def _loop_ctrv(args):
-    """:func:`_loop_body` of CTRV."""
-    return _loop_body(ctrv_f_rows, ctrv_jacobian_rows, ctrv_discretise, args)
+_MODEL_KERNELS = {
+    CV_ID: ("cv", cv_f_rows, cv_jacobian_rows, cv_discretise),
+    CTRV_ID: ("ctrv", ctrv_f_rows, ctrv_jacobian_rows, ctrv_discretise),
+    ACT_ID: ("act", act_f_rows, act_jacobian_rows, act_discretise),
+    CTRA_ID: ("ctra", ctra_f_rows, ctra_jacobian_rows, ctra_discretise),
+}
+"""Model number -> (name, f_rows, jacobian_rows, discretise) of its row kernels."""
 
 
-@jit
-def _loop_act(args):
-    """:func:`_loop_body` of ACT."""
-    return _loop_body(act_f_rows, act_jacobian_rows, act_discretise, args)
+def _specialised(mid: int, filt: str):
+    """The compiled run loop of ``filt`` (:data:`FILTERS`) over the model ``mid``:
+    :func:`_loop_body`'s code with the model's kernels and the filter's switches bound in its
+    globals. Not an inlined body behind a wrapper: numba inlines by deep-copying the callee's
+    IR block by block (numba issue #8989), ~10 s of the first compilation for a body this
+    size; and, unlike arguments, constant globals let numba prune the other filters' branches
+    before typing. numba caches it like a module-level function (by its own name)."""
+    import types
+
+    model, f_rows, jac_rows, discretise = _MODEL_KERNELS[mid]
+    ukf, redraw = FILTERS[filt]
+    g = dict(_loop_body.__globals__)
+    g.update(_f_rows=f_rows, _jac_rows=jac_rows, _discretise=discretise, _UKF=ukf,
+             _REDRAW=redraw)
+    name = f"_{filt}_{model}"
+    f = types.FunctionType(_loop_body.__code__, g, name)
+    f.__qualname__ = name
+    f.__doc__ = f":func:`_loop_body` of the {filt.upper()} over {model.upper()}."
+    return jit(f)
 
 
-@jit
-def _loop_ctra(args):
-    """:func:`_loop_body` of CTRA."""
-    return _loop_body(ctra_f_rows, ctra_jacobian_rows, ctra_discretise, args)
-
-
-LOOPS = {CV_ID: _loop_cv, CTRV_ID: _loop_ctrv, ACT_ID: _loop_act, CTRA_ID: _loop_ctra}
-"""Model number -> its compiled run loop (the same body over that model's kernels)."""
+LOOPS = {(mid, filt): _specialised(mid, filt) for mid in _MODEL_KERNELS for filt in FILTERS}
+"""(model number, loop filter name) -> its compiled run loop; each compiles on its first call."""
 
 
 def measurement_descriptor(mm) -> tuple[int, tuple[int, ...]] | None:
@@ -373,6 +388,7 @@ def loop_plan(filt, models) -> dict | None:
     w = filt.w if ukf else None
     return dict(
         ukf=ukf,
+        loop="ekf" if not ukf else "ukf" if filt.redraw else "ukf_propagated",
         mid=mid,
         dims=dims,
         idx=idx,
@@ -389,7 +405,6 @@ def loop_plan(filt, models) -> dict | None:
         Wc=w.Wc if ukf else np.zeros(1),
         eta=float(w.eta) if ukf else 0.0,
         sqrt_method=SQRT_IDS[filt.sqrt] if ukf else 0,
-        redraw=bool(filt.redraw) if ukf else True,
         angle=np.ascontiguousarray(filt.angle, dtype=np.int64),
     )
 
@@ -401,8 +416,7 @@ def run_loop(plan: dict, seq, models, x0, P0, t0: float, out: dict) -> list[tupl
 
     K = len(seq)
     rep = np.zeros((K, 3), dtype=np.int64)
-    err, k, value, j, nrep = LOOPS[plan["mid"]]((
-        plan["ukf"],
+    err, k, value, j, nrep = LOOPS[plan["mid"], plan["loop"]]((
         as_c(x0),
         as_c(P0),
         as_c(seq.t),
@@ -419,7 +433,6 @@ def run_loop(plan: dict, seq, models, x0, P0, t0: float, out: dict) -> list[tupl
         plan["Wc"],
         plan["eta"],
         plan["sqrt_method"],
-        plan["redraw"],
         plan["angle"],
         (out["x"], out["P"], out["x_pred"], out["P_pred"], out["cross"], out["innovation"],
          out["S"], out["nis"], out["status"], rep),
