@@ -26,6 +26,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -57,6 +58,8 @@ def run_case(n: int, reps: int) -> dict:
         r = forward_search(A, y)
         cpu.append(time.process_time() - c)
         wall.append(time.perf_counter() - t)
+    # a baseline tree from before RobustResult.details kept these in a dict, RobustResult.extras
+    d = r.details if hasattr(r, "details") else SimpleNamespace(**r.extras)
     return {
         "n": n,
         "p": 5,
@@ -64,12 +67,12 @@ def run_case(n: int, reps: int) -> dict:
         "wall_s_best": min(wall),
         "cpu_s": cpu,
         "wall_s": wall,
-        "signal_m": r.extras["signal_m"],
-        "stop_m": r.extras["stop_m"],
+        "signal_m": d.signal_m,
+        "stop_m": d.stop_m,
         "n_outliers": int(r.outliers.sum()),
         "recall": float(r.outliers[:k].mean()),
         "false_alarm_rate": float(r.outliers[k:].mean()),
-        "reason": r.extras["reason"],
+        "reason": d.reason,
     }
 
 

@@ -81,7 +81,7 @@ def run_tmmkit(X: np.ndarray, y: np.ndarray, h: int, reps: int) -> dict:
         t = time.perf_counter()
         r = lts(A, y, h=h, seed=0)
         times.append(time.perf_counter() - t)
-    return {"time_s": min(times), "h": r.extras["h"], "objective": r.extras["objective"]}
+    return {"time_s": min(times), "h": r.details.h, "objective": r.details.objective}
 
 
 def figure(rows: list[dict], path: Path) -> None:

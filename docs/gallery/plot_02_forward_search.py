@@ -39,16 +39,17 @@ for ax, name in zip(axes, ("stackloss", "wool", "log wool"), strict=True):
     if name == "log wool":
         y = np.log(y)  # the transformation of Box & Cox (1964), Atkinson & Riani (2000, ch. 4)
     res = fit(X, y, "forward-search")
-    mon = np.asarray(res.extras["monitoring"])
-    for q, env in res.extras["envelopes"].items():
+    fs = res.details  # ForwardSearchDetails
+    mon = fs.monitoring
+    for q, env in fs.envelopes.items():
         ax.plot(mon[:, 0], env, "--", lw=1, label=f"{100 * q:g} % envelope")
     ax.plot(mon[:, 0], mon[:, 1], "k-", lw=1.5, label="r_min(k)")
-    if res.extras.get("signal_m") is not None:
-        ax.axvline(res.extras["signal_m"], color="r", lw=0.8, label="signal")
+    if fs.signal_m is not None:
+        ax.axvline(fs.signal_m, color="r", lw=0.8, label="signal")
     ax.set_title(f"{name}: outliers (0-based) {res.outlier_indices.tolist()}", fontsize=9)
     ax.set_xlabel("subset size k")
     ax.set_ylabel("minimum deletion residual")
-    print(f"{name}: m = {y.size}, signal at k = {res.extras.get('signal_m')}, "
+    print(f"{name}: m = {y.size}, signal at k = {fs.signal_m}, "
           f"outliers {res.outlier_indices.tolist()}, scale {res.scale:.4g}")
 axes[0].legend(fontsize=7)
 fig.tight_layout()

@@ -52,7 +52,7 @@ def test_ls_on_a_network_prints_reliability_and_writes_json(capsys, network, tmp
         assert key in d
     assert d["method"] == "ls" and len(d["params"]) == 4
     assert d["outliers"][0] == 0  # the gross error in observation 1 (0-based 0)
-    assert sum(d["redundancy_numbers"]) == pytest.approx(5.0)
+    assert sum(d["details"]["redundancy_numbers"]) == pytest.approx(5.0)
 
 
 def test_regression_csv_adds_intercept_and_picks_response(capsys, tmp_path):
@@ -157,10 +157,10 @@ def test_lts_json_has_h_and_objective(capsys, tmp_path):
     )
     assert code == 0, err
     d = json.loads(out.read_text())
-    assert d["h"] == 13
+    assert d["details"]["h"] == 13
     r = np.array(d["residuals"])
     # objective = sum of the h smallest squared residuals of the raw fit (<= that of the final fit)
-    assert d["objective"] <= np.sort(r**2)[:13].sum() + 1e-9
+    assert d["details"]["objective"] <= np.sort(r**2)[:13].sum() + 1e-9
 
 
 def test_forward_search_plot_and_compare(capsys, tmp_path, shared_data):

@@ -26,11 +26,11 @@ def test_wool_fsda(shared_data):
     A, y = load_fsda(shared_data, "wool")
     r = fit(A, y, "forward-search")
     assert list(r.outlier_indices + 1) == [10, 11, 13, 19, 20, 21, 22, 23, 25]
-    assert r.extras["signal_m"] == 17
-    assert r.extras["stop_m"] == 18
-    mon = r.extras["monitoring"]
+    assert r.details.signal_m == 17
+    assert r.details.stop_m == 18
+    mon = r.details.monitoring
     k17 = np.flatnonzero(mon[:, 0] == 17)[0]
-    assert mon[k17, 1] > r.extras["envelopes"][0.99999][k17]
+    assert mon[k17, 1] > r.details.envelopes[0.99999][k17]
 
 
 def test_stars_fsda(shared_data):
@@ -67,12 +67,12 @@ def test_envelopes_monte_carlo():
     x = rng.normal(size=N)
     A = np.column_stack([np.ones(N), x])
     curves = np.array([
-        forward_search(A, rng.normal(size=N), seed=s).extras["monitoring"][:, 1]
+        forward_search(A, rng.normal(size=N), seed=s).details.monitoring[:, 1]
         for s in range(sims)
     ])
     r = forward_search(A, rng.normal(size=N))
-    env50 = r.extras["envelopes"][0.5]
-    mgrid = r.extras["monitoring"][:, 0]
+    env50 = r.details.envelopes[0.5]
+    mgrid = r.details.monitoring[:, 0]
     sel = (mgrid >= 20) & (mgrid <= N - 3)
     med = np.median(curves, axis=0)
     assert np.allclose(med[sel], env50[sel], rtol=0.12)
@@ -85,8 +85,8 @@ def test_incremental_updates_equal_naive_refits():
     y = A @ [1.0, -2.0, 0.5, 1.5] + rng.normal(size=N)
     y[:15] += 6
     r = forward_search(A, y, refactor_every=10_000)
-    traj = r.extras["coef_trajectory"]
-    mon = dict(map(tuple, r.extras["monitoring"]))
+    traj = r.details.coef_trajectory
+    mon = dict(map(tuple, r.details.monitoring))
     for row in range(len(traj) - 1):
         k, b = int(traj[row, 0]), traj[row, 1:]
         e2 = (y - A @ b) ** 2
@@ -106,14 +106,14 @@ def test_incremental_updates_equal_naive_refits():
 def test_t_rule_and_outputs(shared_data, tmp_path):
     A, y = load_fsda(shared_data, "stars")
     r = forward_search(A, y, rule="t", t_prob=0.999)
-    k = r.extras["stop_m"]
-    mon = r.extras["monitoring"]
+    k = r.details.stop_m
+    mon = r.details.monitoring
     thr = stats.t.ppf(0.999, mon[:, 0] - 2 - 1)
     first = int(mon[np.flatnonzero(mon[:, 1] > thr)[0], 0])
     assert k == first
     assert r.outliers.sum() == A.shape[0] - k
-    assert sorted(r.extras["entry_order"]) == list(range(A.shape[0]))
-    assert r.extras["scale_trajectory"].shape[1] == 2
+    assert sorted(r.details.entry_order) == list(range(A.shape[0]))
+    assert r.details.scale_trajectory.shape[1] == 2
     path = plot_monitoring(forward_search(A, y), tmp_path / "mon.png")
     assert path.stat().st_size > 1000
 
@@ -152,7 +152,7 @@ def test_fast_resuperimposition_equals_literal(seed, n, frac, shift):
     y = A @ [1.0, 2.0, -1.0, 0.5] + rng.normal(size=n)
     y[: int(frac * n)] += shift
     r = forward_search(A, y)
-    mon, init = r.extras["monitoring"][:, 1], r.extras["init"]
+    mon, init = r.details.monitoring[:, 1], r.details.init
     slow = fsr_signal(mon, n, 4, init, fast=False)
     fast = fsr_signal(mon, n, 4, init, fast=True)
     assert slow.signal_m >= 0.6 * n + 1  # the fast path is in use
@@ -202,13 +202,13 @@ def test_compiled_search_equals_direct_recomputation(seed, m, p, frac, shift, le
     # subset at every step and the minimum deletion residuals to 1e-8
     A, y = _planted(seed, m, p, frac, shift, leverage)
     r = forward_search(A, y, subset_steps=range(m + 1))
-    init = r.extras["init"]
-    subsets, rmin = _direct_search(A, y, r.extras["start_subset"], init)
-    fast = r.extras["subsets"]
+    init = r.details.init
+    subsets, rmin = _direct_search(A, y, r.details.start_subset, init)
+    fast = r.details.subsets
     assert sorted(fast) == sorted(subsets)
     for k, S in subsets.items():
         assert np.array_equal(fast[k], S), k
-    mon = r.extras["monitoring"]
+    mon = r.details.monitoring
     ref = np.array([rmin[int(k)] for k in mon[:, 0]])
     assert np.allclose(mon[:, 1], ref, rtol=1e-8, atol=0)
     # the interchange path is exercised where there is masking

@@ -24,11 +24,11 @@ def test_given_start_and_identity_linearisation_reproduce_fsr(shared_data, name)
     # reproduces the default search, and a linear model "re-linearised" is the same model.
     A, y = load_fsda(shared_data, name)
     ref = forward_search(A, y)
-    same = forward_search(A, y, start=ref.extras["start_subset"])
+    same = forward_search(A, y, start=ref.details.start_subset)
     lin = forward_search(A, y, hooks=ModelHooks(linearise=lambda x: (A, y), relinearise_every=3))
     for r in (same, lin):
         assert np.array_equal(r.outliers, ref.outliers)
-        assert np.allclose(r.extras["monitoring"], ref.extras["monitoring"], rtol=1e-9)
+        assert np.allclose(r.details.monitoring, ref.details.monitoring, rtol=1e-9)
         assert np.allclose(r.params, ref.params, rtol=1e-9)
 
 
@@ -44,9 +44,9 @@ def test_inadmissible_units_are_outliers_and_left_out_of_the_search(shared_data)
     expect = np.ones(len(y), dtype=bool)
     expect[ok] = rest.outliers
     assert np.array_equal(r.outliers, expect)
-    assert r.extras["inadmissible"].tolist() == bad.tolist()
+    assert r.details.inadmissible.tolist() == bad.tolist()
     assert np.allclose(r.params, rest.params, rtol=1e-10)
-    assert r.extras["signal_m"] == rest.extras["signal_m"]
+    assert r.details.signal_m == rest.details.signal_m
 
 
 def test_forward_search_on_a_nonlinear_model():
@@ -104,7 +104,7 @@ def test_ransac_reference_subset_refits_and_admissible_units():
     ref = np.flatnonzero(on_b)[:6]
     one = ransac(A, y, start=ref, threshold=0.8)
     loop = ransac(A, y, start=ref, threshold=0.8, max_refits=10)
-    assert np.array_equal(loop.inliers, on_b) and loop.extras["n_refits"] >= 1
+    assert np.array_equal(loop.inliers, on_b) and loop.details.n_refits >= 1
     assert one.inliers.sum() <= loop.inliers.sum()
     ok = np.ones(len(y), dtype=bool)
     ok[np.flatnonzero(on_b)[10:15]] = False

@@ -165,7 +165,7 @@ def test_every_method_reports_a_covariance_in_dict_and_json(shared_data):
         d = r.to_dict()
         assert len(d["bse"]) == 4 and len(d["cov_params"]) == 4 and d["cov_kind"], method
     ls = fit(A, y, "ls")
-    np.testing.assert_allclose(ls.bse, ls.extras["std_params"], rtol=1e-14)
+    np.testing.assert_allclose(ls.bse, ls.details.std_params, rtol=1e-14)
 
 
 def test_undefined_covariance_is_nan_never_an_exception():

@@ -131,7 +131,7 @@ def test_mallows_mcd_leverage_from_tied_mcd_optima():
     assert est.n_optima >= 3
     assert np.all(est.distances < np.sqrt(11.1433))
     r = _fit("two_outliers", "mallows-mcd")
-    np.testing.assert_array_equal(r.extras["robust_distances"] < r.extras["distance_cutoff"], True)
+    np.testing.assert_array_equal(r.details.robust_distances < r.details.distance_cutoff, True)
     A, cases = levelling_network()
     for y in cases.values():
         np.testing.assert_allclose(mallows_mcd(A, y).params, huber(A, y).params, rtol=0, atol=1e-12)
@@ -158,7 +158,7 @@ def test_mallows_one_outlier_diagnosis():
     ls = least_squares(A, y)
     assert ls.residuals[0] / mad(ls.residuals) == pytest.approx(2.03, abs=0.01)
     r = mallows(A, y)
-    assert r.converged and r.extras["u"][0] == pytest.approx(1.95, abs=0.01)
+    assert r.converged and r.details.u[0] == pytest.approx(1.95, abs=0.01)
     # the thesis's own script runs Mallows with k = 1.8 and the redundancy numbers recomputed
     # from the current weights at every step (variant="thesis"): observation 1 alone
     assert mallows(A, y, tuning=1.8).outlier_indices.tolist() == [0]

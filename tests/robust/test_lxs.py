@@ -23,11 +23,11 @@ def test_lts_reaches_ltsreg_objective(shared_data, name):
     h = ref["ltsReg"]["h"]
     assert resolve_h(0.5, *A.shape) == h  # ltsReg's alpha = 0.5
     r = lts(A, y, h=h, seed=0)
-    assert r.extras["h"] == h
-    assert r.extras["objective"] <= ref["ltsReg"]["raw_objective"] * (1 + 1e-9)
+    assert r.details.h == h
+    assert r.details.objective <= ref["ltsReg"]["raw_objective"] * (1 + 1e-9)
     # the reported objective is what it says: the sum of the h smallest squared raw residuals
-    raw_r2 = np.sort((y - A @ r.extras["raw_params"]) ** 2)
-    assert r.extras["objective"] == pytest.approx(raw_r2[:h].sum(), rel=1e-12)
+    raw_r2 = np.sort((y - A @ r.details.raw_params) ** 2)
+    assert r.details.objective == pytest.approx(raw_r2[:h].sum(), rel=1e-12)
 
 
 @pytest.mark.parametrize("name", DATASETS)
@@ -43,10 +43,10 @@ def test_lms_no_worse_than_lqs(shared_data, name):
     r2 = np.sort((y - A @ np.array(q["lms_coef"])) ** 2)
     assert r2[quantile - 1] == pytest.approx(q["lms_crit"], rel=1e-9)
     r = lms(A, y, h=quantile, check_h=False, exhaustive_limit=50_000 if q["exact"] else 10_000)
-    assert r.extras["exhaustive"] == q["exact"]
-    assert r.extras["objective"] <= q["lms_crit"] * (1 + 1e-9)
-    mine = np.sort((y - A @ r.extras["raw_params"]) ** 2)
-    assert r.extras["objective"] == pytest.approx(mine[quantile - 1], rel=1e-12)
+    assert r.details.exhaustive == q["exact"]
+    assert r.details.objective <= q["lms_crit"] * (1 + 1e-9)
+    mine = np.sort((y - A @ r.details.raw_params) ** 2)
+    assert r.details.objective == pytest.approx(mine[quantile - 1], rel=1e-12)
 
 
 def test_chebyshev_basis_fits_equal_the_minimax_linear_programme():
@@ -168,7 +168,7 @@ def test_reweighting_monte_carlo():
         assert r.outliers[bad].all()
         fa = r.outliers[~bad].mean()
         assert 0.004 < fa < 0.025, (method, fa)
-        assert r.extras["reweight_scale"] == pytest.approx(0.5 * _truncated_fixed_point(), rel=0.03)
+        assert r.details.reweight_scale == pytest.approx(0.5 * _truncated_fixed_point(), rel=0.03)
         assert np.allclose(r.params, [3.0, 1.0, -2.0], atol=0.05)
         assert set(np.unique(r.weights)) <= {0.0, 1.0}
 

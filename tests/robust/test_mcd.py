@@ -155,7 +155,7 @@ def test_subnormal_entries_are_rounding_dust_not_an_internal_error():
     # the points are in general position (covariance eigenvalues 0.062, 0.258, 0.4): the MAD of
     # the 1e-300 column is rounding-level and the column is scaled by its std instead
     r = fit(A, y, "mallows-mcd")
-    assert np.all(np.isfinite(r.params)) and np.all(np.isfinite(r.extras["robust_distances"]))
+    assert np.all(np.isfinite(r.params)) and np.all(np.isfinite(r.details.robust_distances))
     ref = mcd(np.where(X < 1e-200, 0.0, X))  # the same points with the dust removed
     np.testing.assert_allclose(mcd(X).distances, ref.distances, rtol=1e-9)
 

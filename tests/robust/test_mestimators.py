@@ -47,13 +47,13 @@ def test_replays_mass_rlm_on_every_dataset(shared_data, name, method, key):
     assert r.scale == pytest.approx(ref[key]["s"], rel=1e-4)
     # rlm's w are the weights of its last WLS step (from the previous residuals). Measured:
     # coefficients and weights equal to <= 3e-13; the 1e-4 bound on coefficients is the brief's
-    np.testing.assert_allclose(r.extras["step_weights"], ref[key]["w"], atol=1e-8)
+    np.testing.assert_allclose(r.details.step_weights, ref[key]["w"], atol=1e-8)
     assert r.converged
     # the same stopping rule with scale="mad0" (Phi^-1(3/4) instead of 0.6745): per-coefficient
     # relative difference <= 1e-4 (measured <= 5.2e-5, hbk Huber)
     r0 = method(A, y, scale="mad0", criterion="residuals", tol=1e-4, max_iter=100)
     np.testing.assert_allclose(r0.params, coef, rtol=1e-4)
-    np.testing.assert_allclose(r0.extras["step_weights"], ref[key]["w"], atol=2e-4)
+    np.testing.assert_allclose(r0.details.step_weights, ref[key]["w"], atol=2e-4)
 
 
 @pytest.mark.parametrize("name", DATASETS)
@@ -77,12 +77,12 @@ def test_converged_fit_close_to_rlm_and_equal_to_statsmodels(shared_data, name, 
 def test_huber_outlier_flags_and_u(shared_data):
     A, y, _ = load(shared_data, "stackloss")
     r = huber(A, y)
-    u = r.extras["u"]
+    u = r.details.u
     np.testing.assert_allclose(u, r.residuals / r.scale)
     np.testing.assert_array_equal(r.outliers, np.abs(u) > 2.0)
     np.testing.assert_array_equal(r.outliers, r.weights < 1)
     rc = huber(A, y, flag="cutoff", cutoff=1.5)
-    np.testing.assert_array_equal(rc.outliers, np.abs(rc.extras["u"]) > 1.5)
+    np.testing.assert_array_equal(rc.outliers, np.abs(rc.details.u) > 1.5)
     # scale "mad" (thesis eq 3) differs from "mad0" only by the median of the residuals
     s_mad, s_mad0 = huber(A, y, scale="mad").scale, huber(A, y, scale="mad0").scale
     assert s_mad != pytest.approx(s_mad0, rel=1e-9)
@@ -101,7 +101,7 @@ def test_a_priori_weights_equal_row_scaling():
         ref = f(A * sp[:, None], y * sp)
         np.testing.assert_allclose(r.params, ref.params, rtol=1e-10)
         assert r.scale == pytest.approx(ref.scale, rel=1e-10)
-        np.testing.assert_allclose(r.extras["total_weights"], p * r.weights, rtol=1e-12)
+        np.testing.assert_allclose(r.details.total_weights, p * r.weights, rtol=1e-12)
 
 
 def test_zero_a_priori_weight_removes_the_observation():
@@ -128,7 +128,7 @@ def test_mallows_leverage_is_sqrt_redundancy_and_reduces_to_huber_for_equal_r():
     y[0] += 10
     r = mallows(A, y)
     red = least_squares(A, y).redundancy_numbers
-    np.testing.assert_allclose(r.extras["leverage"], np.sqrt(red))
+    np.testing.assert_allclose(r.details.leverage, np.sqrt(red))
     assert red.sum() == pytest.approx(m - 2)
     # location model: every r_i = 1 - 1/m, a constant leverage weight: Mallows = Huber
     A1 = np.ones((m, 1))
@@ -138,13 +138,13 @@ def test_mallows_leverage_is_sqrt_redundancy_and_reduces_to_huber_for_equal_r():
 def test_mallows_mcd_downweights_hbk_leverage_points(shared_data):
     A, y, _ = load(shared_data, "hbk")
     r = mallows_mcd(A, y)
-    lev = r.extras["leverage"]
+    lev = r.details.leverage
     # the 14 high-leverage rows of hbk (0-13) are far out in the MCD metric; the others are not
     assert np.all(lev[:14] < 0.25)
     assert np.mean(lev[14:] == 1.0) > 0.9
-    cut = r.extras["distance_cutoff"]
+    cut = r.details.distance_cutoff
     assert cut == pytest.approx(np.sqrt(9.348404), rel=1e-6)  # sqrt(chi2_{3, 0.975})
-    np.testing.assert_allclose(lev, np.minimum(1, cut / r.extras["robust_distances"]))
+    np.testing.assert_allclose(lev, np.minimum(1, cut / r.details.robust_distances))
 
 
 def test_bad_input_and_non_convergence():

@@ -34,10 +34,10 @@ def test_scores_and_pairwise_identity():
 def test_stackloss_reaches_the_rfit_optimum(shared_data):
     A, y = stackloss(shared_data)
     r = rank(A, y)
-    D = r.extras["dispersion"]
+    D = r.details.dispersion
     assert D <= RFIT_STACKLOSS_D * (1 + 1e-6)
     assert D == pytest.approx(RFIT_STACKLOSS_D, rel=1e-6)
-    assert r.extras["exact"] and r.extras["intercept_shift"] is not None
+    assert r.details.exact and r.details.intercept_shift is not None
     assert np.median(r.residuals) == pytest.approx(0, abs=1e-12)
     # no direction lowers D (convex: a local minimum is global)
     rng = np.random.default_rng(1)
@@ -53,18 +53,18 @@ def test_cutting_planes_reach_the_lp_optimum(shared_data, name):
     A, y = np.column_stack([np.ones(len(d)), d[:, :-1]]), d[:, -1]
     lp = rank(A, y)
     kc = rank(A, y, max_pairs=0)
-    assert kc.extras["exact"] is True
-    D = lp.extras["dispersion"]
-    assert kc.extras["gap"] <= 1e-10 * D
-    assert kc.extras["dispersion"] == pytest.approx(D, rel=1e-10)
+    assert kc.details.exact is True
+    D = lp.details.dispersion
+    assert kc.details.gap <= 1e-10 * D
+    assert kc.details.dispersion == pytest.approx(D, rel=1e-10)
 
 
 def test_large_data_set_is_certified(shared_data):
     d = read_table(shared_data / "robust" / "NOxEmissions.csv").data  # m = 8088
     A, y = np.column_stack([np.ones(len(d)), d[:, :-1]]), d[:, -1]
     r = rank(A, y)
-    assert r.extras["exact"] is True
-    assert r.extras["gap"] <= 1e-10 * r.extras["dispersion"]
+    assert r.details.exact is True
+    assert r.details.gap <= 1e-10 * r.details.dispersion
 
 
 def test_sign_scores_equal_least_absolute_deviations(shared_data):
@@ -79,14 +79,14 @@ def test_sign_scores_equal_least_absolute_deviations(shared_data):
 def test_outliers_no_intercept_and_weights(shared_data):
     A, y = stackloss(shared_data)
     r = rank(A, y)
-    u = r.extras["u"]
+    u = r.details.u
     np.testing.assert_array_equal(r.outliers, np.abs(u) > 2.5)
     np.testing.assert_array_equal(r.weights, (~r.outliers).astype(float))
     # the levelling network has no intercept direction: all four heights from D alone
     Al, cases = levelling_network()
     rl = rank(Al, cases["no_outlier"])
-    assert rl.extras["intercept_shift"] is None
-    D = rl.extras["dispersion"]
+    assert rl.details.intercept_shift is None
+    D = rl.details.dispersion
     rng = np.random.default_rng(2)
     for _ in range(200):
         dx = rng.normal(size=4) * 1e-4

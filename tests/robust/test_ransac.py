@@ -39,11 +39,11 @@ def test_default_threshold_student_t_times_robust_scale():
     from scipy import stats
 
     tq = stats.t.ppf(0.9995, A.shape[0] - 2)
-    assert r.extras["threshold"] == pytest.approx(tq * r.extras["scale_used"])
+    assert r.details.threshold == pytest.approx(tq * r.details.scale_used)
     # the scale is the Rousseeuw-Leroy S0 of the LMS fit (eq 12)
-    assert r.extras["scale_used"] == pytest.approx(fit(A, y, "lms").extras["raw_scale"], rel=1e-12)
+    assert r.details.scale_used == pytest.approx(fit(A, y, "lms").details.raw_scale, rel=1e-12)
     assert np.array_equal(r.outliers, out)
-    assert r.extras["inlier_ratio"] == pytest.approx(1 - out.mean())
+    assert r.details.inlier_ratio == pytest.approx(1 - out.mean())
 
 
 def test_adaptive_trials():
@@ -51,10 +51,10 @@ def test_adaptive_trials():
     assert required_trials(1.0, 3, 0.99) == 1.0
     A, y, _out = line_data(seed=7)
     r = ransac(A, y, threshold=1.0, batch=8, max_trials=10_000)
-    need = required_trials(r.extras["inlier_ratio"], 2, 0.99)
-    assert r.extras["n_trials"] <= math.ceil(need) + 8
+    need = required_trials(r.details.inlier_ratio, 2, 0.99)
+    assert r.details.n_trials <= math.ceil(need) + 8
     r2 = ransac(A, y, threshold=1.0, confidence=0.999999, batch=8, max_trials=10_000)
-    assert r2.extras["n_trials"] >= r.extras["n_trials"]
+    assert r2.details.n_trials >= r.details.n_trials
 
 
 def test_orthogonal_distance_on_steep_line():
@@ -83,11 +83,11 @@ def test_mahalanobis_and_thesis_loop():
     r = ransac(A, y, start="lms", distance="mahalanobis")
     assert np.array_equal(r.outliers, out)
     r = ransac(A, y, start="lms", max_outlier_fraction=0.5)
-    assert r.converged and r.extras["n_trials"] == 1
+    assert r.converged and r.details.n_trials == 1
     assert np.array_equal(r.outliers, out)
     # a limit below the real contamination forces redraws and reports non-convergence
     r = ransac(A, y, threshold=1.0, max_outlier_fraction=0.1, max_trials=64)
-    assert not r.converged and r.extras["n_trials"] == 64
+    assert not r.converged and r.details.n_trials == 64
     with pytest.raises(InputError):
         ransac(A, y, distance="cosine")
     with pytest.raises(InputError):

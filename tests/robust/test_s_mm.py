@@ -56,7 +56,7 @@ def test_against_lmrob(shared_data, name):
     m, n = A.shape
     L = ref["lmrob_mm"]
     mm = mm_estimator(A, y)
-    s_scale, s_coef = mm.extras["s_scale"], mm.extras["s_params"]
+    s_scale, s_coef = mm.details.s_scale, mm.details.s_params
     # the S objective: ours no larger than lmrob's; lmrob's S coefficients evaluated with our
     # exact M-scale equation give lmrob's scale (same definition: c = 1.54764, b = 1/2, d = m - n)
     assert s_scale <= L["init_S_scale"] * (1 + 1e-3)
@@ -89,7 +89,7 @@ def test_fixed_points_and_outliers(shared_data):
     np.testing.assert_array_equal(mm.outliers, np.abs(u) > 2.5)
     s = s_estimator(A, y)
     assert s.scale == pytest.approx(m_scale(s.residuals, d=21 - 4), rel=1e-12)
-    np.testing.assert_array_equal(s.outliers, np.abs(s.extras["u"]) > 2.5)
+    np.testing.assert_array_equal(s.outliers, np.abs(s.details.u) > 2.5)
     # stackloss's classic outliers 0, 2, 3, 20 (Rousseeuw & Leroy 1987) are flagged by S
     assert {0, 2, 3, 20} <= set(s.outlier_indices.tolist())
 
@@ -97,14 +97,14 @@ def test_fixed_points_and_outliers(shared_data):
 def test_thesis_variant(shared_data):
     A, y, _ = load(shared_data, "stackloss")
     s = s_estimator(A, y, variant="thesis")
-    assert s.extras["c"] == 1.547 and s.extras["d"] == 21
-    assert s.extras["b"] * 1.547**2 / 6 == pytest.approx(0.199)
-    assert s.extras["cutoff"] == 6.0
+    assert s.details.c == 1.547 and s.details.d == 21
+    assert s.details.b * 1.547**2 / 6 == pytest.approx(0.199)
+    assert s.details.cutoff == 6.0
     mm = mm_estimator(A, y, variant="thesis")
-    assert mm.extras["cutoff"] == 1.0
+    assert mm.details.cutoff == 1.0
     # the scale is re-estimated: at convergence it is the thesis M-scale of the final residuals
-    assert mm.scale == pytest.approx(m_scale(mm.residuals, 1.547, s.extras["b"], 21), rel=1e-8)
-    assert mm.scale != pytest.approx(mm.extras["s_scale"], rel=1e-6)
+    assert mm.scale == pytest.approx(m_scale(mm.residuals, 1.547, s.details.b, 21), rel=1e-8)
+    assert mm.scale != pytest.approx(mm.details.s_scale, rel=1e-6)
 
 
 def test_a_priori_weights_and_exact_fit():

@@ -451,12 +451,11 @@ def coplanarity_hooks(l: np.ndarray, c: float, sig: np.ndarray, param: Parametri
 
 def _fs_monitor(fs) -> dict:
     """The Forward Search's monitoring for the report and the plot (99 % and 99.9 % envelopes)."""
-    mon = fs.extras["monitoring"]
-    env = fs.extras["envelopes"]
+    d = fs.details
+    mon, env = d.monitoring, d.envelopes
     return {"m": mon[:, 0].astype(int).tolist(), "min_deletion_residual": mon[:, 1].tolist(),
             "envelope_99": env[0.99].tolist(), "envelope_99.9": env[0.999].tolist(),
-            "signal_m": fs.extras["signal_m"], "n_clean": int((~fs.outliers).sum()),
-            "reason": fs.extras["reason"]}
+            "signal_m": d.signal_m, "n_clean": int((~fs.outliers).sum()), "reason": d.reason}
 
 
 def outlier_clusters(xe1: np.ndarray, outliers: np.ndarray, residuals: np.ndarray,

@@ -10,6 +10,7 @@ from rich.table import Table
 
 from tmmkit.report import console
 from tmmkit.robust import METHODS, fit
+from tmmkit.robust.details import LSDetails
 from tmmkit.robust.result import RobustResult
 
 LEVELLING_ROWS: tuple[tuple[str, str, dict], ...] = (
@@ -17,6 +18,9 @@ LEVELLING_ROWS: tuple[tuple[str, str, dict], ...] = (
     ('mallows, variant="thesis"', "mallows", {"variant": "thesis"}),
 )
 """Rows of the levelling table: (label, method, options); every method at its defaults."""
+
+SUMMARY_DETAILS = ("h", "objective", "n_trials", "signal_m", "stop_m", "dispersion")
+"""Fields of ``RobustResult.details`` printed on the summary line when the family has them."""
 
 MAX_ROWS = 40
 """Per-observation tables longer than this show only the outliers and the largest residuals."""
@@ -48,7 +52,6 @@ def print_result(
     """Coefficient table (estimate, standard error and 95 % interval from the method's covariance),
     scale, outliers with their weights; for ``ls`` the reliability per observation."""
     con = console or _console()
-    ex = result.extras
     title = f"{result.method} on {source}: m = {result.residuals.size}, n = {result.params.size}"
     se, ci = result.bse, result.conf_int(CI_LEVEL)
     if se is not None:
@@ -69,10 +72,12 @@ def print_result(
     facts = [f"scale = {_fmt(result.scale)}", f"iterations = {result.iterations}"]
     if not result.converged:
         facts.append("[bold red]NOT CONVERGED[/]")
-    for key in ("h", "objective", "n_trials", "signal_m", "stop_m", "dispersion"):
-        if key in ex and ex[key] is not None:
-            val = ex[key]
+    for key in SUMMARY_DETAILS:
+        val = getattr(result.details, key, None)
+        if val is not None:
             facts.append(f"{key} = {_fmt(float(val)) if isinstance(val, float) else val}")
+    if result.excluded.any():
+        facts.append(f"excluded (weight 0) = {int(result.excluded.sum())}")
     con.print(", ".join(facts))
     m = result.residuals.size
     if result.method == "ls":
@@ -91,20 +96,20 @@ def print_result(
         con.print(f"... and {out.size - MAX_ROWS} more (use --json for all)")
 
 
-def _print_reliability(result: RobustResult, con: Console) -> None:
-    ex = result.extras
-    r, w, mdb = ex["redundancy_numbers"], ex["w"], ex["mdb"]
+def _print_reliability(result: RobustResult[LSDetails], con: Console) -> None:
+    ex = result.details
+    r, w, mdb = ex.redundancy_numbers, ex.w, ex.mdb
     m = r.size
     rows = np.arange(m)
     if m > MAX_ROWS:
-        rows = np.sort(np.argsort(-np.abs(w))[:MAX_ROWS])
+        rows = np.sort(np.argsort(-np.nan_to_num(np.abs(w)))[:MAX_ROWS])
     t = titled(
-        f"reliability: f = {ex['redundancy']}, {ex['test']} critical |w| = {ex['w_critical']:.3f}, "
-        f"delta0 = {ex['delta0']:.3f}"
+        f"reliability: f = {ex.redundancy}, {ex.test} critical |w| = {ex.w_critical:.3f}, "
+        f"delta0 = {ex.delta0:.3f}"
     )
     for col in ("obs", "residual", "r_i", "w", "MDB", "rejected"):
         t.add_column(col, justify="right")
-    order = {int(i): k + 1 for k, i in enumerate(ex["rejection_order"])}
+    order = {int(i): k + 1 for k, i in enumerate(ex.rejection_order)}
     for i in rows:
         t.add_row(
             str(i),

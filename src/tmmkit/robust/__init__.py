@@ -55,13 +55,16 @@ def fit(
 ) -> RobustResult:
     """Fit y = A x robustly with ``method``; ``options`` are the method's own keyword arguments.
 
-    A design whose rows (with non-zero weight) do not determine the unknowns raises
-    :class:`~tmmkit.errors.RankDeficientError` (bad input) before any estimation."""
+    ``weights``: a priori weights p_i >= 0, 0 excluding the observation
+    (:mod:`tmmkit.robust.weights`). A design whose rows with non-zero weight do not determine the
+    unknowns raises :class:`~tmmkit.errors.RankDeficientError` (bad input) before any
+    estimation."""
     from tmmkit.adjustment.gauss_markov import check_design, check_rank
+    from tmmkit.robust.weights import check_weights
 
     function = method_function(method)
     A_, _ = check_design(A, y)
-    check_rank(A_, weights)
+    check_rank(A_, None if weights is None else check_weights(weights, A_.shape[0]))
     return function(A, y, weights=weights, **options)
 
 

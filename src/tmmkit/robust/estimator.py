@@ -99,8 +99,8 @@ class RobustRegressor(*_BASES):
         self, X: np.ndarray, y: np.ndarray, sample_weight: np.ndarray | None = None
     ) -> RobustRegressor:
         """Fit the robust regression to X (samples x features) and y (samples,);
-        ``sample_weight``: a priori weights p_i = sigma0^2 / sigma_i^2 (see
-        :func:`tmmkit.robust.weights.check_weights`), not frequency weights."""
+        ``sample_weight``: a priori weights p_i = sigma0^2 / sigma_i^2, 0 excluding the sample
+        (see :mod:`tmmkit.robust.weights`), not frequency weights."""
         method_function(self.method)  # a clear error for an unknown method
         if self.options is not None and not isinstance(self.options, dict):
             raise InputError(f"options must be a dict of {self.method}'s options, got "

@@ -32,7 +32,9 @@ re-linearises the model at the subset's estimate every ``relinearise_every`` ste
 stop (A and y are its linearisation at the start; residuals are those of the last
 linearisation); ``unit_valid`` restricts the search to the units admissible under the start fit
 (the envelopes are those of that number of units) and flags as outliers the units not admissible
-under the start or the final estimate (``extras["inadmissible"]``).
+under the start or the final estimate (``details.inadmissible``). Rows of a priori weight 0 are
+excluded before the search (:func:`tmmkit.robust.weights.excludes_zero_weights`): subset sizes
+count the rows kept.
 
 The search is incremental and compiled (:mod:`tmmkit.robust.fs_kernels`): (A_k' A_k)^-1 and b_k
 follow each unit that enters or leaves by Sherman-Morrison rank-one updates (additions first,
@@ -47,7 +49,7 @@ moved too far or the candidates run out. The subsets and r_min are those of the 
 step instead of O(m n^2). As FSDA's ``FSRmdr``, r_min is monitored at every step; FSDA's
 ``bsbsteps`` (which steps' subsets are stored) is ``subset_steps`` here (none by default).
 
-``extras``: ``monitoring`` (array (k, r_min)), ``envelopes`` (dict quantile -> array over
+``details`` (:class:`~tmmkit.robust.details.ForwardSearchDetails`): ``monitoring`` (array (k, r_min)), ``envelopes`` (dict quantile -> array over
 k = init ... m - 1, for the quantiles of :data:`~tmmkit.robust.fs_envelopes.QUANTILES`),
 ``entry_order`` (units in the order in which they last entered the subset),
 ``coef_trajectory`` (rows (k, b_k)), ``scale_trajectory`` (rows (k, s_k)), ``signal_m``,
@@ -66,6 +68,7 @@ import numpy as np
 
 from tmmkit.adjustment.gauss_markov import check_design
 from tmmkit.errors import InputError
+from tmmkit.robust.details import ForwardSearchDetails
 from tmmkit.robust.fs_envelopes import (
     QUANTILES,
     fsr_signal,
@@ -79,7 +82,7 @@ from tmmkit.robust.inference import inlier_covariance
 from tmmkit.robust.lxs import fast_lts, lms_search, resolve_h
 from tmmkit.robust.result import RobustResult
 from tmmkit.robust.subsets import check_rank, given_subset
-from tmmkit.robust.weights import check_weights
+from tmmkit.robust.weights import check_weights, excludes_zero_weights
 
 
 def _inverse(As: np.ndarray) -> np.ndarray | None:
@@ -148,6 +151,7 @@ class _Subset:
         return float(subset_normal(self.A, self.y, self.ins, self.b)[2])
 
 
+@excludes_zero_weights
 def forward_search(
     A: np.ndarray,
     y: np.ndarray,
@@ -165,7 +169,7 @@ def forward_search(
     subset_steps: Iterable[int] | None = None,
     hooks: ModelHooks = NO_HOOKS,
     seed: int | None = 0,
-) -> RobustResult:
+) -> RobustResult[ForwardSearchDetails]:
     """Forward Search with FSR's envelopes and signal rules; see the module docstring.
 
     ``start`` may also be the initial subset itself (indices or a boolean mask: FSDA's ``bsb``),
@@ -173,13 +177,13 @@ def forward_search(
     size. ``hooks`` (:class:`~tmmkit.robust.hooks.ModelHooks`): ``linearise`` re-linearises a
     nonlinear model (A, y are its linearisation at the start), ``unit_valid`` restricts the
     search to the units admissible under the start fit; units not admissible under it or under
-    the final estimate are outliers (``extras["inadmissible"]``). ``subset_steps``: the subset
-    sizes k whose units are returned in ``extras["subsets"]`` (FSDA's ``bsbsteps``; e.g.
+    the final estimate are outliers (``details.inadmissible``). ``subset_steps``: the subset
+    sizes k whose units are returned in ``details.subsets`` (FSDA's ``bsbsteps``; e.g.
     ``range(m + 1)`` for every step).
     """
     A, y = check_design(A, y)
     m, n = A.shape
-    sw = np.sqrt(check_weights(weights, m, zero_allowed=False))
+    sw = np.sqrt(check_weights(weights, m))
     if m < n + 3:
         raise InputError(f"the Forward Search needs m >= n + 3 observations (m = {m}, n = {n})")
     check_rank(A * sw[:, None])
@@ -205,9 +209,7 @@ def forward_search(
     if keep.size < n + 3:
         raise InputError(f"the Forward Search needs n + 3 = {n + 3} admissible units, "
                          f"{keep.size} are")
-    lin = hooks.linearise
-    sub = replace(hooks, unit_valid=None,
-                  linearise=None if lin is None else lambda x: tuple(a[keep] for a in lin(x)))
+    sub = replace(hooks.on_rows(keep, m), unit_valid=None)
     pos = np.searchsorted(keep, ins0[np.isin(ins0, keep)])
     res = _search(A[keep], y[keep], sw[keep], "given", pos if pos.size >= n else None,
                   None, init, sub, **search)
@@ -215,18 +217,14 @@ def forward_search(
     bad[np.setdiff1d(np.arange(m), keep)] = True
     outliers = bad.copy()
     outliers[keep] |= res.outliers
-    ex = dict(res.extras)
-    ex["entry_order"] = keep[ex["entry_order"]]
-    ex["start_subset"] = keep[ex["start_subset"]]
-    ex["inadmissible"] = np.flatnonzero(bad)
-    ex["subsets"] = {k: keep[v] for k, v in ex["subsets"].items()}
+    details = replace(res.details.on_rows(keep, m), inadmissible=np.flatnonzero(bad))
     residuals = np.full(m, np.nan)
     residuals[keep] = res.residuals
-    if lin is None:
+    if hooks.linearise is None:
         residuals = y - A @ res.params
     return RobustResult(method=res.method, params=res.params, residuals=residuals,
                         weights=(~outliers).astype(float), outliers=outliers, scale=res.scale,
-                        iterations=res.iterations, converged=res.converged, extras=ex,
+                        iterations=res.iterations, converged=res.converged, details=details,
                         cov_params=res.cov_params, cov_kind=res.cov_kind, ci_df=res.ci_df)
 
 
@@ -361,7 +359,8 @@ def _progress(fit, k0, init, every, relinearise, refactor_every, subset_steps):
 
 
 def _search(A, y, sw, start, given, m0, init, hooks, *, rule, t_prob, h, n_subsets,
-            exhaustive_limit, refactor_every, subset_steps, seed) -> RobustResult:
+            exhaustive_limit, refactor_every, subset_steps, seed
+            ) -> RobustResult[ForwardSearchDetails]:
     """The search itself (module docstring) on the whitened rows, from the start subset."""
     m, n = A.shape
     Aw, yw = A * sw[:, None], y * sw
@@ -435,38 +434,39 @@ def _search(A, y, sw, start, given, m0, init, hooks, *, rule, t_prob, h, n_subse
         scale=scale,
         iterations=int(ks.size),
         converged=True,
-        extras={
-            "monitoring": np.column_stack([mgrid, rmin]),
-            "envelopes": {q: env[:, i] for i, q in enumerate(QUANTILES)},
-            "entry_order": np.argsort(entered, kind="stable"),
-            "coef_trajectory": np.column_stack([ks[sel], coefs[sel]]),
-            "scale_trajectory": np.column_stack([ks[sel], np.sqrt(s2[sel])]),
-            "signal_m": sig.signal_m,
-            "stop_m": stop,
-            "init": init,
-            "reason": sig.reason,
-            "rule": rule,
-            "start": start,
-            "start_subset": ins0,
-            "subsets": subsets,
-        },
+        details=ForwardSearchDetails(
+            monitoring=np.column_stack([mgrid, rmin]),
+            envelopes={q: env[:, i] for i, q in enumerate(QUANTILES)},
+            entry_order=np.argsort(entered, kind="stable"),
+            coef_trajectory=np.column_stack([ks[sel], coefs[sel]]),
+            scale_trajectory=np.column_stack([ks[sel], np.sqrt(s2[sel])]),
+            signal_m=sig.signal_m,
+            stop_m=stop,
+            init=init,
+            reason=sig.reason,
+            rule=rule,
+            start=start,
+            start_subset=ins0,
+            subsets=subsets,
+        ),
     ).with_inference(inlier_covariance(Aw, yw, params, ~outliers))
 
 
-def plot_monitoring(result: RobustResult, path: str | Path) -> Path:
+def plot_monitoring(result: RobustResult[ForwardSearchDetails], path: str | Path) -> Path:
     """Draw r_min(k) with its envelopes (Agg backend) into ``path``; returns the path."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    mon = np.asarray(result.extras["monitoring"])
+    fs = result.details
+    mon = np.asarray(fs.monitoring)
     fig, ax = plt.subplots(figsize=(7, 4))
-    for q, env in result.extras["envelopes"].items():
+    for q, env in fs.envelopes.items():
         ax.plot(mon[:, 0], env, "--", lw=1, label=f"{100 * q:g} %")
     ax.plot(mon[:, 0], mon[:, 1], "k-", lw=1.5, label="r_min")
-    if result.extras.get("signal_m") is not None:
-        ax.axvline(result.extras["signal_m"], color="r", lw=0.8, label="signal")
+    if fs.signal_m is not None:
+        ax.axvline(fs.signal_m, color="r", lw=0.8, label="signal")
     ax.set_xlabel("subset size k")
     ax.set_ylabel("minimum deletion residual")
     ax.legend(fontsize=7, ncol=2)

@@ -25,7 +25,7 @@ through a linearisation and adds what the linear model does not know:
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -58,6 +58,26 @@ class ModelHooks:
     def model_valid(self, x: np.ndarray, units: np.ndarray) -> bool:
         """``is_model_valid(x, units)`` (True without the hook)."""
         return True if self.is_model_valid is None else bool(self.is_model_valid(x, units))
+
+    def on_rows(self, rows: np.ndarray, m: int) -> ModelHooks:
+        """These hooks for the model restricted to the units ``rows`` (sorted 0-based indices
+        into m): what they return is restricted to those units, what they are given (a mask or
+        indices of units) is renumbered from them."""
+        lin, fit, dist, model_ok = self.linearise, self.fit, self.distances, self.is_model_valid
+
+        def full_mask(mask: np.ndarray) -> np.ndarray:
+            out = np.zeros(m, dtype=bool)
+            out[rows] = mask
+            return out
+
+        return replace(
+            self,
+            linearise=None if lin is None else lambda x: tuple(a[rows] for a in lin(x)),
+            fit=None if fit is None else lambda mask: fit(full_mask(mask)),
+            distances=None if dist is None else lambda x: np.asarray(dist(x))[rows],
+            is_model_valid=None if model_ok is None else lambda x, units: model_ok(x, rows[units]),
+            unit_valid=None if self.unit_valid is None else lambda x: self.valid_units(x, m)[rows],
+        )
 
 
 NO_HOOKS = ModelHooks()

@@ -74,7 +74,7 @@ def check_inputs(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Validate A, y (via :func:`check_design`) and the a priori weights; returns (A, y, p)."""
     A, y = check_design(A, y)
-    p = check_weights(weights, A.shape[0], zero_allowed=True)
+    p = check_weights(weights, A.shape[0])
     if int((p > 0).sum()) < A.shape[1]:
         raise InputError(
             f"fewer observations with non-zero weight ({int((p > 0).sum())}) than unknowns "

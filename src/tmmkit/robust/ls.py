@@ -1,8 +1,8 @@
 """Least squares with Baarda's data snooping, as a robust-suite method (thesis 2, eq 6).
 
 The parameters are the plain (weighted) least-squares estimate on all observations, as a
-geodesist reports it; the outliers are those rejected by iterative data snooping. ``extras``
-holds the reliability of the full fit: redundancy numbers, standardised residuals, their critical
+geodesist reports it; the outliers are those rejected by iterative data snooping. ``details``
+(:class:`~tmmkit.robust.details.LSDetails`) holds the reliability of the full fit: redundancy numbers, standardised residuals, their critical
 value, MDB, and the parameters re-estimated without the rejected observations.
 """
 
@@ -11,9 +11,12 @@ from __future__ import annotations
 import numpy as np
 
 from tmmkit.adjustment.gauss_markov import data_snooping, least_squares
+from tmmkit.robust.details import LSDetails
 from tmmkit.robust.result import RobustResult
+from tmmkit.robust.weights import excludes_zero_weights
 
 
+@excludes_zero_weights
 def ls(
     A: np.ndarray,
     y: np.ndarray,
@@ -23,7 +26,7 @@ def ls(
     alpha: float = 0.001,
     power: float = 0.80,
     mdb_variant: str = "standard",
-) -> RobustResult:
+) -> RobustResult[LSDetails]:
     """Weighted least squares + iterative data snooping (w-test, or tau-test without sigma0)."""
     full = least_squares(
         A,
@@ -48,20 +51,20 @@ def ls(
         outliers=outliers,
         scale=full.sigma0,
         iterations=1 + rejected.size,
-        extras={
-            "std_params": full.std_params,
-            "cofactor": full.cofactor,
-            "redundancy": full.redundancy,
-            "redundancy_numbers": full.redundancy_numbers,
-            "w": full.w,
-            "w_critical": full.w_critical,
-            "test": full.test,
-            "mdb": full.mdb,
-            "delta0": full.delta0,
-            "rejection_order": rejected,
-            "params_cleaned": cleaned.params,
-            "sigma0_cleaned": cleaned.sigma0,
-        },
+        details=LSDetails(
+            std_params=full.std_params,
+            cofactor=full.cofactor,
+            redundancy=full.redundancy,
+            redundancy_numbers=full.redundancy_numbers,
+            w=full.w,
+            w_critical=full.w_critical,
+            test=full.test,
+            mdb=full.mdb,
+            delta0=full.delta0,
+            rejection_order=rejected,
+            params_cleaned=cleaned.params,
+            sigma0_cleaned=cleaned.sigma0,
+        ),
         cov_params=full.covariance,
         cov_kind="ls",
         ci_df=int(full.redundancy) if full.redundancy > 0 else None,

@@ -46,29 +46,31 @@ units of y.
   else 1; S = sqrt(sum p e^2 / (sum p - n)), iterated until the weights (hence S) stop changing;
   ``params`` is then the LS fit on the units of weight 1 and ``outliers`` the units of weight 0.
 
-``extras``: ``h``, ``objective`` (LTS: sum of the h smallest squared raw residuals; LMS: the h-th
-smallest squared raw residual), ``raw_params``, ``raw_scale`` (LMS: S0; LTS: robustbase's raw scale
-without its small-sample factor, sqrt(objective / h / c) with the normal consistency factor
-c = 1 - 2 (m/h) q phi(q), q = Phi^-1((h + m) / (2 m))), ``reweight_scale`` (S), ``n_subsets``,
-``exhaustive`` (bool), ``cutoff``.
+``details`` (:class:`~tmmkit.robust.details.LXSDetails`): ``h``, ``objective`` (LTS: sum of the h
+smallest squared raw residuals; LMS: the h-th smallest squared raw residual), ``raw_params``,
+``raw_scale`` (LMS: S0; LTS: robustbase's raw scale without its small-sample factor,
+sqrt(objective / h / c) with the normal consistency factor c = 1 - 2 (m/h) q phi(q),
+q = Phi^-1((h + m) / (2 m))), ``reweight_scale`` (S), ``n_subsets``, ``exhaustive`` (bool),
+``cutoff``, ``best_subset`` (LMS).
 
 ``cov_params``: least squares on the inliers, s^2 (A_in' A_in)^-1 with s = ``scale``
 (:func:`tmmkit.robust.inference.inlier_covariance`, as robustbase's summary.lts; t intervals).
 
 A priori weights w are applied by whitening (rows of A and y times sqrt(w)); residuals are
-reported in the units of y.
+reported in the units of y. Rows of weight 0 are excluded before the search
+(:func:`tmmkit.robust.weights.excludes_zero_weights`): h counts the rows kept.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 from scipy import stats
 
 from tmmkit.adjustment.gauss_markov import check_design, wls
 from tmmkit.errors import InputError, SingularMatrixError
+from tmmkit.robust.details import LXSDetails
 from tmmkit.robust.inference import inlier_covariance
 from tmmkit.robust.result import RobustResult
 from tmmkit.robust.scale import lms_scale
@@ -83,7 +85,7 @@ from tmmkit.robust.subsets import (
     random_subsets,
     solve_subsets,
 )
-from tmmkit.robust.weights import check_weights
+from tmmkit.robust.weights import check_weights, excludes_zero_weights
 
 LMS_IMPROVE = 5
 """LMS: the elemental fits of the lowest criteria improved by basis exchanges (lms_exchange)."""
@@ -605,26 +607,18 @@ def _prepare(A, y, weights):
     m, n = A.shape
     if m <= n:
         raise InputError(f"need more observations (m = {m}) than unknowns (n = {n})")
-    sw = np.sqrt(check_weights(weights, m, zero_allowed=False))
+    sw = np.sqrt(check_weights(weights, m))
     Aw, yw = A * sw[:, None], y * sw
     check_rank(Aw)
     return A, y, Aw, yw, sw
 
 
 def _result(method, A, y, sw, Aw, yw, raw, objective, raw_scale, h, n_sub, exhaustive, cutoff,
-            extra: dict[str, Any]) -> RobustResult:
+            best_subset: np.ndarray | None) -> RobustResult[LXSDetails]:
     params, w, scale, s_rew, it = reweight(Aw, yw, raw, cutoff=cutoff)
-    extras = {
-        "h": h,
-        "objective": objective,
-        "raw_params": raw,
-        "raw_scale": raw_scale,
-        "reweight_scale": s_rew,
-        "n_subsets": n_sub,
-        "exhaustive": exhaustive,
-        "cutoff": cutoff,
-    }
-    extras.update(extra)
+    details = LXSDetails(h=h, objective=objective, raw_params=raw, raw_scale=raw_scale,
+                         reweight_scale=s_rew, n_subsets=n_sub, exhaustive=exhaustive,
+                         cutoff=cutoff, best_subset=best_subset)
     return RobustResult(
         method=method,
         params=params,
@@ -634,10 +628,11 @@ def _result(method, A, y, sw, Aw, yw, raw, objective, raw_scale, h, n_sub, exhau
         scale=scale,
         iterations=it,
         converged=True,
-        extras=extras,
+        details=details,
     ).with_inference(inlier_covariance(Aw, yw, params, w))
 
 
+@excludes_zero_weights
 def lms(
     A: np.ndarray,
     y: np.ndarray,
@@ -651,13 +646,13 @@ def lms(
     chebyshev: bool = True,
     cutoff: float = 2.5,
     seed: int | None = 0,
-) -> RobustResult:
+) -> RobustResult[LXSDetails]:
     """Least Median of Squares with Rousseeuw-Leroy reweighting (eq 11-14); see module doc.
 
     Subset budget: every elemental subset when there are at most ``exhaustive_limit``, else
     ``n_subsets`` random ones; with ``chebyshev`` (default) then the local improvement of the
     module doc (basis exchanges of the best 5 fits, 4 x 250 subsets among the best fit's
-    inliers). ``extras["n_subsets"]`` counts the elemental fits of the first stage.
+    inliers). ``details.n_subsets`` counts the elemental fits of the first stage.
     """
     A, y, Aw, yw, sw = _prepare(A, y, weights)
     m, n = A.shape
@@ -669,7 +664,7 @@ def lms(
     )
     s0 = lms_scale(yw - Aw @ raw, n)
     return _result("lms", A, y, sw, Aw, yw, raw, crit, s0, hh, n_sub, exhaustive, cutoff,
-                   {"best_subset": subset})
+                   subset)
 
 
 def lts_raw_scale(objective: float, h: int, m: int) -> float:
@@ -682,6 +677,7 @@ def lts_raw_scale(objective: float, h: int, m: int) -> float:
     return float(np.sqrt(objective / h / c))
 
 
+@excludes_zero_weights
 def lts(
     A: np.ndarray,
     y: np.ndarray,
@@ -695,7 +691,7 @@ def lts(
     exhaustive_limit: int = EXHAUSTIVE_LIMIT,
     cutoff: float = 2.5,
     seed: int | None = 0,
-) -> RobustResult:
+) -> RobustResult[LXSDetails]:
     """Least Trimmed Squares by FAST-LTS with Rousseeuw-Leroy reweighting; see module doc.
 
     ``n_starts`` (random elemental starts) defaults to FAST-LTS's 500 above ``nested_threshold``
@@ -713,7 +709,7 @@ def lts(
         nested_threshold=nested_threshold, exhaustive_limit=exhaustive_limit,
     )
     return _result("lts", A, y, sw, Aw, yw, raw, obj, lts_raw_scale(obj, hh, m), hh, n_sub,
-                   exhaustive, cutoff, {})
+                   exhaustive, cutoff, None)
 
 
 __all__ = [

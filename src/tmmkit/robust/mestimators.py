@@ -18,7 +18,9 @@ weighted least-squares start, with the weights omega(u) = psi(u)/u of the norm o
 
 Outliers. Default ``flag="weight"``: the thesis's definition, robust weight omega(u) < 1, i.e.
 |u| > k for Huber and Mallows, |u| > a for Hampel (for Mallows the leverage weight is not part of
-the flag). ``flag="cutoff"``: |u| > ``cutoff`` (default 2.5). ``extras["u"]`` holds u.
+the flag). ``flag="cutoff"``: |u| > ``cutoff`` (default 2.5). ``details.u`` holds u (:class:`~tmmkit.robust.details.MDetails`,
+:class:`~tmmkit.robust.details.GMDetails` for Mallows). Rows of a priori weight 0 are excluded
+(:func:`tmmkit.robust.weights.excludes_zero_weights`).
 MASS::rlm (``scale.est = "MAD"``, LS start): ``scale="mad0"`` with rlm's stopping rule
 (``criterion="residuals"``, ``tol=1e-4``) matches its coefficients to 1e-4 relative;
 ``scale="rlm"`` (rlm's rounded 0.6745) replays its iterates to rounding, also where rlm stops
@@ -33,12 +35,14 @@ from scipy.stats import chi2
 
 from tmmkit.adjustment.gauss_markov import least_squares
 from tmmkit.errors import InputError
+from tmmkit.robust.details import GMDetails, MDetails
 from tmmkit.robust.inference import DEFAULT_SANDWICH, SANDWICHES, gm_covariance, m_covariance
 from tmmkit.robust.irls import RLM_SCALE, IRLSOutcome, check_inputs, irls
 from tmmkit.robust.mcd import mcd
 from tmmkit.robust.norms import Hampel, Huber, Norm
 from tmmkit.robust.result import RobustResult
 from tmmkit.robust.scale import SCALES
+from tmmkit.robust.weights import excludes_zero_weights
 
 HUBER_K = 2.0
 HAMPEL_ABC = (Hampel.a, Hampel.b, Hampel.c)
@@ -72,20 +76,26 @@ def _inference(A, out: IRLSOutcome, p, norm: Norm, cov: str, leverage=None):
 def _result(
     method: str,
     out: IRLSOutcome,
-    p: np.ndarray,
     flag: str,
     cutoff: float,
     weight_threshold: float,
-    extras: dict,
+    tuning: float | tuple[float, ...],
+    scale: str,
+    leverage: np.ndarray | None = None,
+    **gm: object,
 ) -> RobustResult:
+    """The result of an M (``leverage`` None) or GM fit; ``gm``: the other GMDetails fields."""
     if flag == "weight":
         outliers = np.abs(out.u) > weight_threshold
     else:
         outliers = np.abs(out.u) > cutoff
-    # observations with a priori weight 0 take no part: weight 0, never flagged
-    used = p > 0
-    weights = np.where(used, out.robust_weights * extras.get("leverage", 1.0), 0.0)
-    outliers &= used
+    common = dict(u=out.u, total_weights=out.total_weights, step_weights=out.step_weights,
+                  flag=flag, tuning=tuning, scale_kind=scale)
+    if leverage is None:
+        details, weights = MDetails(**common), out.robust_weights
+    else:
+        details = GMDetails(**common, leverage=leverage, **gm)
+        weights = out.robust_weights * leverage
     return RobustResult(
         method=method,
         params=out.params,
@@ -95,16 +105,11 @@ def _result(
         scale=out.scale,
         iterations=out.iterations,
         converged=out.converged,
-        extras={
-            "u": out.u,
-            "total_weights": out.total_weights,
-            "step_weights": out.step_weights,
-            "flag": flag,
-            **extras,
-        },
+        details=details,
     )
 
 
+@excludes_zero_weights
 def huber(
     A: np.ndarray,
     y: np.ndarray,
@@ -118,7 +123,7 @@ def huber(
     cutoff: float = DEFAULT_CUTOFF,
     criterion: str = "scale-params",
     cov: str = DEFAULT_SANDWICH,
-) -> RobustResult:
+) -> RobustResult[MDetails]:
     """Huber M-estimate (thesis 2.1.1.1) by IRLS with the scale re-estimated each step.
 
     ``tuning`` is k (default 2, Draper & Smith; 1.345 gives 95 % efficiency), ``scale`` ``"mad"``
@@ -136,10 +141,11 @@ def huber(
     norm = Huber(k)
     out = irls(A, y, norm.weights, p=p, scale=scale, tol=tol, max_iter=max_iter,
                method="huber", criterion=criterion)
-    res = _result("huber", out, p, flag, cutoff, k, {"tuning": k, "scale_kind": scale})
+    res = _result("huber", out, flag, cutoff, k, k, scale)
     return res.with_inference(_inference(A, out, p, norm, cov))
 
 
+@excludes_zero_weights
 def hampel(
     A: np.ndarray,
     y: np.ndarray,
@@ -153,7 +159,7 @@ def hampel(
     cutoff: float = DEFAULT_CUTOFF,
     criterion: str = "scale-params",
     cov: str = DEFAULT_SANDWICH,
-) -> RobustResult:
+) -> RobustResult[MDetails]:
     """Hampel three-part redescending M-estimate (thesis 2.1.1.2, Tab 1), LS start.
 
     ``tuning`` = (a, b, c), 0 < a <= b < c (default 1.7, 3.4, 8.5). Observations with |u| > c get
@@ -171,7 +177,7 @@ def hampel(
     norm = Hampel(a, b, c)
     out = irls(A, y, norm.weights, p=p, scale=scale, tol=tol,
                max_iter=max_iter, method="hampel", criterion=criterion)
-    res = _result("hampel", out, p, flag, cutoff, a, {"tuning": (a, b, c), "scale_kind": scale})
+    res = _result("hampel", out, flag, cutoff, a, (a, b, c), scale)
     return res.with_inference(_inference(A, out, p, norm, cov))
 
 
@@ -188,8 +194,10 @@ def _mallows(
     flag: str,
     cutoff: float,
     criterion: str,
-    extras: dict,
-) -> RobustResult:
+    **gm: object,
+) -> RobustResult[GMDetails]:
+    """The Mallows GM fit with ``leverage`` (fixed l_i, or l(w) recomputed at every step: then
+    the final leverage and the GM covariance at it); ``gm``: the other GMDetails fields."""
     k = float(tuning)
     if not k > 0:
         raise InputError(f"Mallows tuning k must be positive, got {tuning!r}")
@@ -197,20 +205,18 @@ def _mallows(
     norm = Huber(k)
     out = irls(A, y, norm.weights, p=p, scale=scale, leverage=leverage, tol=tol,
                max_iter=max_iter, method=method, criterion=criterion)
-    # a leverage recomputed at every step (callable) is filled in by the caller
-    fixed_leverage = 1.0 if callable(leverage) else leverage
-    res = _result(method, out, p, flag, cutoff, k,
-                  {"tuning": k, "scale_kind": scale, "leverage": fixed_leverage, **extras})
+    final = leverage(out.total_weights) if callable(leverage) else leverage
     if callable(leverage):
-        res.extras["outcome"] = out  # the caller adds the GM covariance at the final leverage
-        return res
-    return res.with_inference(_inference(A, out, p, norm, "H1", leverage))
+        gm["redundancy_numbers"] = final**2
+    res = _result(method, out, flag, cutoff, k, k, scale, final, **gm)
+    return res.with_inference(_inference(A, out, p, norm, "H1", final))
 
 
 THESIS_MALLOWS_K = 1.8
 """Huber constant of the thesis's Mallows script (Fig 94: ``ahuber = 1.8``)."""
 
 
+@excludes_zero_weights
 def mallows(
     A: np.ndarray,
     y: np.ndarray,
@@ -224,14 +230,14 @@ def mallows(
     flag: str = "weight",
     cutoff: float = DEFAULT_CUTOFF,
     criterion: str = "scale-params",
-) -> RobustResult:
+) -> RobustResult[GMDetails]:
     """Mallows GM-estimate with leverage weights sqrt(r_i) (thesis Tab 2, eq 5-6).
 
     ``variant="standard"``: k = 2 (the spec's Tab 2) and r_i the redundancy numbers of the
     (a priori weighted) LS fit, fixed. ``variant="thesis"``: as the thesis's MATLAB script
     (Fig 94): k = 1.8 and the redundancy numbers recomputed at every step from the current
     weights, R = I - P A (A'PA)^-1 A' (eq 6 with P the previous step's weights). ``tuning``
-    overrides k in both. ``RobustResult.weights`` is l_i min(1, k/|u|); ``extras["leverage"]``
+    overrides k in both. ``RobustResult.weights`` is l_i min(1, k/|u|); ``details.leverage``
     the final l_i; the outlier flag uses min(1, k/|u|) only. On the levelling network's
     one-outlier case the standard variant misses observation 1 (u = 1.95 < 2 at its fixed
     point) and the thesis's finds it. ``cov_params``: the GM sandwich at the final leverage
@@ -245,19 +251,13 @@ def mallows(
     lev = np.sqrt(np.clip(r, 0.0, 1.0))
     if variant == "standard":
         return _mallows("mallows", A, y, p, lev, k, scale, tol, max_iter, flag, cutoff,
-                        criterion, {"redundancy_numbers": r, "variant": variant})
+                        criterion, redundancy_numbers=r, variant=variant)
 
     def current_leverage(w: np.ndarray) -> np.ndarray:
         return np.sqrt(np.clip(least_squares(A, y, weights=w).redundancy_numbers, 0.0, 1.0))
 
-    res = _mallows("mallows", A, y, p, current_leverage, k, scale, tol, max_iter, flag, cutoff,
-                   criterion, {"variant": variant})
-    final = current_leverage(res.extras["total_weights"])
-    res.weights = np.where(p > 0, res.weights * final, 0.0)
-    res.extras["leverage"] = final
-    res.extras["redundancy_numbers"] = final**2
-    out = res.extras.pop("outcome")
-    return res.with_inference(_inference(A, out, p, Huber(float(k)), "H1", final))
+    return _mallows("mallows", A, y, p, current_leverage, k, scale, tol, max_iter, flag, cutoff,
+                    criterion, variant=variant)
 
 
 def design_columns(A: np.ndarray) -> np.ndarray:
@@ -265,6 +265,7 @@ def design_columns(A: np.ndarray) -> np.ndarray:
     return np.flatnonzero(np.ptp(A, axis=0) > 0)
 
 
+@excludes_zero_weights
 def mallows_mcd(
     A: np.ndarray,
     y: np.ndarray,
@@ -279,7 +280,7 @@ def mallows_mcd(
     criterion: str = "scale-params",
     quantile: float = 0.975,
     seed: int = 0,
-) -> RobustResult:
+) -> RobustResult[GMDetails]:
     """Mallows GM-estimate with robust leverage weights (Carosio 2001; thesis 2.1.1.3).
 
     l_i = min(1, sqrt(chi2_{q, quantile}) / RD_i), RD_i the robust Mahalanobis distance of row i
@@ -295,11 +296,11 @@ def mallows_mcd(
         rd = np.zeros(A.shape[0])
     else:
         X = A[:, cols]
-        est = mcd(X[p > 0], seed=seed)  # observations with p = 0 take no part
+        est = mcd(X, seed=seed)
         Z = np.linalg.solve(np.linalg.cholesky(est.covariance), (X - est.location).T)
         rd = np.sqrt(np.einsum("ij,ij->j", Z, Z))
     cut = float(np.sqrt(chi2.ppf(quantile, max(cols.size, 1))))
     lev = np.minimum(1.0, cut / np.where(rd > 0, rd, np.inf))
     lev = np.where(rd > 0, lev, 1.0)
     return _mallows("mallows-mcd", A, y, p, lev, tuning, scale, tol, max_iter, flag, cutoff,
-                    criterion, {"robust_distances": rd, "distance_cutoff": cut})
+                    criterion, robust_distances=rd, distance_cutoff=cut)

@@ -18,15 +18,16 @@ D is convex and piecewise linear in x, so its minimum is reached exactly:
   differences (m(m-1)/2 rows); with sign scores D is the L1 fit with an intercept (m rows);
 - beyond, with Wilcoxon scores: IRLS with the weights of Tab 6, w_i = a(R(e_i)) / (e_i - med(e))
   (Sievers & Abebe 2004), from LS, as a start, then Kelley's cutting planes on D, whose LP lower
-  bound certifies the optimum: ``extras["gap"]`` (D - lower bound) and ``extras["exact"]``
+  bound certifies the optimum: ``details.gap`` (D - lower bound) and ``details.exact``
   (gap <= 1e-10 D reached within ``max_cuts``).
 The thesis's Tab 7 "Wilcoxon" weights (independent of the residuals) do not minimise any
 dispersion: they are not implemented.
 
 Scale and outliers: the scale is the MAD of the residuals about their median (eq 3) and the
-outliers are |u| > ``cutoff`` (default 2.5), u = (e - med(e)) / scale (in ``extras["u"]``); the
+outliers are |u| > ``cutoff`` (default 2.5), u = (e - med(e)) / scale (in ``details.u``); the
 weights are 1 for inliers and 0 for outliers (R-estimation has no weights of its own).
-A priori weights p_i scale the rows by sqrt(p_i) (observations with p_i = 0 are left out).
+A priori weights p_i scale the rows by sqrt(p_i); rows of weight 0 are excluded
+(:func:`tmmkit.robust.weights.excludes_zero_weights`).
 """
 
 from __future__ import annotations
@@ -37,10 +38,12 @@ from scipy.optimize import linprog
 
 from tmmkit.adjustment.gauss_markov import wls
 from tmmkit.errors import InputError, NumericalError, SingularMatrixError
+from tmmkit.robust.details import RankDetails
 from tmmkit.robust.inference import rank_covariance, sign_covariance
 from tmmkit.robust.irls import check_inputs, check_iteration_options, snap_zero, zero_tolerance
 from tmmkit.robust.result import RobustResult
 from tmmkit.robust.scale import mad
+from tmmkit.robust.weights import excludes_zero_weights
 
 SCORES = ("wilcoxon", "sign")
 DEFAULT_CUTOFF = 2.5
@@ -178,6 +181,7 @@ def _kelley(
     return x0 + Z @ best_z, max(gap, 0.0), max_iter, False
 
 
+@excludes_zero_weights
 def rank(
     A: np.ndarray,
     y: np.ndarray,
@@ -189,7 +193,7 @@ def rank(
     tol: float = 1e-10,
     max_iter: int = 200,
     max_cuts: int = 2000,
-) -> RobustResult:
+) -> RobustResult[RankDetails]:
     """R-estimate of y = A x minimising Jaeckel's dispersion (see the module docstring).
 
     Parameters
@@ -200,8 +204,9 @@ def rank(
     tol, max_iter : of the IRLS used beyond ``max_pairs``.
     max_cuts : cutting planes allowed to certify the optimum beyond ``max_pairs``.
 
-    ``extras``: ``dispersion`` (D at the estimate), ``u``, ``exact`` (True when solved by LP),
-    ``intercept_shift`` (median shift applied, or None without intercept direction).
+    ``details`` (:class:`~tmmkit.robust.details.RankDetails`): ``dispersion`` (D at the
+    estimate), ``u``, ``exact`` (True when certified), ``gap``, ``intercept_shift`` (median shift
+    applied, or None without intercept direction).
     ``cov_params``: Rfit's tau-based covariance (:func:`tmmkit.robust.inference.rank_covariance`).
     """
     A, y, p = check_inputs(A, y, weights)
@@ -260,13 +265,13 @@ def rank(
         scale=float(s),
         iterations=iterations,
         converged=True,
-        extras={
-            "dispersion": dispersion(eu, scores),
-            "u": u,
-            "exact": exact,
-            "gap": gap,
-            "scores": scores,
-            "intercept_shift": shift,
-            "cutoff": cutoff,
-        },
+        details=RankDetails(
+            dispersion=dispersion(eu, scores),
+            u=u,
+            exact=exact,
+            gap=gap,
+            scores=scores,
+            intercept_shift=shift,
+            cutoff=cutoff,
+        ),
     ).with_inference(inference)

@@ -30,8 +30,10 @@ inliers (OpenCV's classic RANSAC does not refit; ``refit=False`` reproduces that
   S0 / sqrt(1 + b^2), the orthogonal spread about the LMS line); for ``"mahalanobis"`` the
   threshold is t_q(m - n) itself.
 
-``extras``: ``n_trials``, ``n_refits``, ``threshold``, ``inlier_ratio``, ``distance``, ``start``,
-``scale_used``, ``reference_subset``.
+``details`` (:class:`~tmmkit.robust.details.RansacDetails`): ``n_trials``, ``n_refits``,
+``threshold``, ``inlier_ratio``, ``distance``, ``start``, ``scale_used``, ``reference_subset``.
+Rows of a priori weight 0 are excluded before the search
+(:func:`tmmkit.robust.weights.excludes_zero_weights`): samples are drawn among the rows kept.
 """
 
 from __future__ import annotations
@@ -43,13 +45,14 @@ from scipy import stats
 
 from tmmkit.adjustment.gauss_markov import check_design, wls
 from tmmkit.errors import InputError, SingularMatrixError
+from tmmkit.robust.details import RansacDetails
 from tmmkit.robust.hooks import NO_HOOKS, ModelHooks
 from tmmkit.robust.inference import inlier_covariance
 from tmmkit.robust.lxs import fast_lts, lms_search, resolve_h
 from tmmkit.robust.result import RobustResult
 from tmmkit.robust.scale import lms_scale
 from tmmkit.robust.subsets import check_rank, given_subset, random_subsets, solve_subsets
-from tmmkit.robust.weights import check_weights
+from tmmkit.robust.weights import check_weights, excludes_zero_weights
 
 DISTANCES = ("residual", "mahalanobis", "orthogonal")
 
@@ -81,6 +84,7 @@ def required_trials(inlier_ratio: float, n: int, confidence: float) -> float:
     return math.log(1.0 - confidence) / math.log(1.0 - good)
 
 
+@excludes_zero_weights
 def ransac(
     A: np.ndarray,
     y: np.ndarray,
@@ -100,7 +104,7 @@ def ransac(
     hooks: ModelHooks = NO_HOOKS,
     h: int | float | None = None,
     seed: int | None = 0,
-) -> RobustResult:
+) -> RobustResult[RansacDetails]:
     """RANSAC (standard or the thesis's loop); see the module docstring.
 
     ``start`` may also be the reference subset itself (indices or a boolean mask: e.g. the clean
@@ -132,7 +136,7 @@ def ransac(
     if start == "random" and hooks.fit is not None:
         raise InputError("random samples need the linear model: give the reference subset as "
                          "start with a fit hook")
-    sw = np.sqrt(check_weights(weights, m, zero_allowed=False))
+    sw = np.sqrt(check_weights(weights, m))
     Aw, yw = A * sw[:, None], y * sw
     check_rank(Aw)
     rng = np.random.default_rng(seed)
@@ -252,16 +256,16 @@ def ransac(
         converged=bool(
             max_outlier_fraction is None or m - best_cnt <= max_outlier_fraction * m
         ),
-        extras={
-            "n_trials": n_trials,
-            "n_refits": n_refits,
-            "threshold": float(threshold),
-            "inlier_ratio": best_cnt / m,
-            "distance": distance,
-            "start": start,
-            "scale_used": float(scale),
-            "reference_subset": np.asarray(best_ref),
-        },
+        details=RansacDetails(
+            n_trials=n_trials,
+            n_refits=n_refits,
+            threshold=float(threshold),
+            inlier_ratio=best_cnt / m,
+            distance=distance,
+            start=start,
+            scale_used=float(scale),
+            reference_subset=np.asarray(best_ref),
+        ),
     )
     if refit and hooks.fit is None:  # params are least squares on the inliers
         res.with_inference(inlier_covariance(Aw, yw, params, inliers))

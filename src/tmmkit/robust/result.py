@@ -2,23 +2,29 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass, replace
+from typing import Any, Generic, TypeVar
 
 import numpy as np
 
+from tmmkit.robust.details import Details, plain
 from tmmkit.robust.inference import Inference, confidence_intervals, standard_errors
+
+D = TypeVar("D", bound=Details)
 
 
 @dataclass
-class RobustResult:
+class RobustResult(Generic[D]):
     """Outcome of a robust fit of y = A x + e.
 
     Units: ``params`` in the units of the unknowns, ``residuals`` and ``scale`` in those of y.
-    Every method fills the common fields; what is its own goes into ``extras`` (documented by the
-    method: e.g. ``h`` and ``objective`` for LMS/LTS, the monitoring curve for the Forward Search).
-    ``cov_params`` is the covariance of ``params`` by the method's own formula (``cov_kind``, see
+    Every method fills the common fields; what is its own is ``details``, one typed dataclass per
+    family (:mod:`tmmkit.robust.details`: e.g. ``res.details.objective`` for LMS/LTS, the
+    monitoring curve ``res.details.monitoring`` of the Forward Search). ``cov_params`` is the
+    covariance of ``params`` by the method's own formula (``cov_kind``, see
     :mod:`tmmkit.robust.inference`), None where the method gives none (an exact fit).
+    Observations of a priori weight 0 are ``excluded``: not fitted, weight 0, never outliers,
+    their residuals those of the final fit (:mod:`tmmkit.robust.weights`).
     """
 
     method: str
@@ -34,13 +40,39 @@ class RobustResult:
     """Robust scale of the residuals (the method's own definition, in the units of y)."""
     iterations: int
     converged: bool = True
-    extras: dict[str, Any] = field(default_factory=dict)
+    details: D | None = None
+    """The family's own output (:mod:`tmmkit.robust.details`)."""
     cov_params: np.ndarray | None = None
     """(n, n) covariance of ``params``, in the units of the unknowns squared."""
     cov_kind: str | None = None
     """The formula of ``cov_params`` (e.g. ``"huber-H1"``, ``"lmrob-avar1"``, ``"ls-inliers"``)."""
     ci_df: int | None = None
     """Degrees of freedom of Student t for :meth:`conf_int`; None: normal quantiles."""
+    excluded: np.ndarray | None = None
+    """Boolean mask (m,) of the observations of a priori weight 0, left out of the fit (None is
+    read as none: all False)."""
+
+    def __post_init__(self) -> None:
+        if self.excluded is None:
+            self.excluded = np.zeros(np.shape(self.residuals)[0], dtype=bool)
+
+    def on_rows(self, rows: np.ndarray, residuals: np.ndarray) -> RobustResult[D]:
+        """This fit of the observations ``rows`` (sorted 0-based indices) over all of them: the
+        others excluded (weight 0, not outliers), ``residuals`` (m,) theirs from the final fit
+        (the fitted rows keep this result's residuals), ``details`` renumbered
+        (:meth:`~tmmkit.robust.details.Details.on_rows`)."""
+        m = residuals.shape[0]
+        res = np.array(residuals, dtype=float, copy=True)
+        res[rows] = self.residuals
+        weights = np.zeros(m)
+        weights[rows] = self.weights
+        outliers = np.zeros(m, dtype=bool)
+        outliers[rows] = self.outliers
+        excluded = np.ones(m, dtype=bool)
+        excluded[rows] = self.excluded
+        details = None if self.details is None else self.details.on_rows(rows, m)
+        return replace(self, residuals=res, weights=weights, outliers=outliers,
+                       excluded=excluded, details=details)
 
     def with_inference(self, inference: Inference | None) -> RobustResult:
         """Store an :class:`~tmmkit.robust.inference.Inference` (or None); returns self."""
@@ -70,26 +102,16 @@ class RobustResult:
 
     @property
     def inliers(self) -> np.ndarray:
-        return ~self.outliers
+        """Boolean mask of the observations fitted and not outliers."""
+        return ~self.outliers & ~self.excluded
 
     def predict(self, A: np.ndarray) -> np.ndarray:
         return np.asarray(A, dtype=float) @ self.params
 
     def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready dictionary (numpy arrays as lists, outliers as 0-based indices)."""
-
-        def plain(v: Any) -> Any:
-            if isinstance(v, np.ndarray):
-                return v.tolist()
-            if isinstance(v, np.generic):
-                return v.item()
-            if isinstance(v, dict):
-                return {k: plain(x) for k, x in v.items()}
-            if isinstance(v, list | tuple):
-                return [plain(x) for x in v]
-            return v
-
-        out = {
+        """A JSON-ready dictionary (numpy arrays as lists, outliers and excluded observations as
+        0-based indices, ``details`` as :meth:`~tmmkit.robust.details.Details.to_dict`)."""
+        return {
             "method": self.method,
             "params": plain(self.params),
             "scale": float(self.scale),
@@ -102,7 +124,6 @@ class RobustResult:
             "bse": plain(self.bse),
             "conf_int": plain(self.conf_int()),
             "cov_kind": self.cov_kind,
+            "excluded": [int(i) for i in np.flatnonzero(self.excluded)],
+            "details": None if self.details is None else self.details.to_dict(),
         }
-        for k, v in self.extras.items():
-            out.setdefault(k, plain(v))
-        return out

@@ -26,9 +26,11 @@ Thesis variants (``variant="thesis"``): c = 1.547, K = 0.199, d = m; MM re-estim
 at every step (M-scale with c = 1.547, K = 0.199) instead of keeping s_S; outlier cut-offs 6 (S)
 and 1 (MM). Defaults: ``variant="standard"`` with outliers |e_i / s| > ``cutoff`` = 2.5.
 
-A priori weights p_i standardise the observations (rows scaled by sqrt(p_i)); observations with
-p_i = 0 take no part and get weight 0. ``RobustResult.weights`` are psi(u)/u at the final fit;
-``scale`` is s (units of y for unit weight); ``extras["u"]`` the standardised residuals.
+A priori weights p_i standardise the observations (rows scaled by sqrt(p_i)); rows of weight 0 are
+excluded (:func:`tmmkit.robust.weights.excludes_zero_weights`). ``RobustResult.weights`` are
+psi(u)/u at the final fit; ``scale`` is s (units of y for unit weight); ``details.u`` the
+standardised residuals (:class:`~tmmkit.robust.details.SDetails`,
+:class:`~tmmkit.robust.details.MMDetails`).
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ from scipy.optimize import brentq
 
 from tmmkit.adjustment.gauss_markov import solve_normal, wls
 from tmmkit.errors import InputError, SingularMatrixError
+from tmmkit.robust.details import MMDetails, SDetails
 from tmmkit.robust.inference import m_covariance, mm_covariance, vcov_w
 from tmmkit.robust.irls import (
     ConvergenceWarning,
@@ -50,6 +53,7 @@ from tmmkit.robust.irls import (
 )
 from tmmkit.robust.norms import Bisquare
 from tmmkit.robust.result import RobustResult
+from tmmkit.robust.weights import excludes_zero_weights
 
 C_S = 1.54764
 """Bisquare constant of the S-estimate: 50 % breakdown and consistency (robustbase 1.54764)."""
@@ -236,9 +240,11 @@ def _outcome(
     cutoff: float,
     iterations: int,
     converged: bool,
-    extras: dict,
+    details: type[SDetails] | type[MMDetails],
+    **fields: object,
 ) -> RobustResult:
-    """The common result: u = sqrt(p) e / s, weights psi(u)/u with c_w, outliers |u| > cutoff."""
+    """The common result: u = sqrt(p) e / s, weights psi(u)/u with c_w, outliers |u| > cutoff;
+    ``details`` the family's class, filled with u, cutoff and ``fields``."""
     e = y - A @ x
     sp = np.sqrt(p)
     if s > 0:
@@ -259,7 +265,7 @@ def _outcome(
         scale=float(s),
         iterations=int(iterations),
         converged=bool(converged),
-        extras={"u": u, "cutoff": cutoff, **extras},
+        details=details(u=u, cutoff=cutoff, **fields),
     )
 
 
@@ -301,6 +307,7 @@ def _fast_s(
     return x, s_best, it, conv, np.array([r[1] for r in results])
 
 
+@excludes_zero_weights
 def s_estimator(
     A: np.ndarray,
     y: np.ndarray,
@@ -316,7 +323,7 @@ def s_estimator(
     tol: float = 1e-10,
     max_iter: int = 500,
     seed: int = 0,
-) -> RobustResult:
+) -> RobustResult[SDetails]:
     """S-estimate of y = A x by FAST-S with Tukey's bisquare (thesis 2.1.1.4, Tab 3-4).
 
     Parameters
@@ -327,7 +334,7 @@ def s_estimator(
     cutoff : outlier if |u| = |e / s| > cutoff (default 2.5; thesis variant 6).
     n_starts, n_refine, n_best, tol, max_iter, seed : FAST-S settings (see module docstring).
 
-    ``extras``: ``u``, ``candidate_scales`` (the fully refined best candidates), ``c``, ``b``,
+    ``details`` (:class:`~tmmkit.robust.details.SDetails`): ``u``, ``candidate_scales`` (the fully refined best candidates), ``c``, ``b``,
     ``d``. ``cov_params``: robustbase's ``.vcov.w`` as lmrob's S fit, with the bisquare at c
     (:func:`tmmkit.robust.inference.vcov_w`); None for an exact fit. Exact fit (more than half the data on one fit): ``scale`` 0 and every observation with
     a non-zero residual flagged.
@@ -346,13 +353,14 @@ def s_estimator(
     if not conv:
         warnings.warn(f"s: refinement did not converge in {max_iter} iterations",
                       ConvergenceWarning, stacklevel=2)
-    res = _outcome("s", A, y, p, x, s, c, cut, it, conv,
-                   {"candidate_scales": cand, "c": c, "b": bb, "d": d, "variant": variant})
+    res = _outcome("s", A, y, p, x, s, c, cut, it, conv, SDetails,
+                   candidate_scales=cand, c=c, b=bb, d=d, variant=variant)
     if s > 0:
         res.with_inference(vcov_w(A, res.residuals, s, Bisquare(c), p=p))
     return res
 
 
+@excludes_zero_weights
 def mm_estimator(
     A: np.ndarray,
     y: np.ndarray,
@@ -367,13 +375,14 @@ def mm_estimator(
     tol: float = 1e-10,
     max_iter: int = 500,
     seed: int = 0,
-) -> RobustResult:
+) -> RobustResult[MMDetails]:
     """MM-estimate (thesis 2.1.1.5, Tab 5): S start, then bisquare IRWLS (c = ``tuning``).
 
     ``variant="standard"``: the scale stays the S scale (Yohai 1987, robustbase lmrob);
     ``"thesis"``: S with c = 1.547, K = 0.199, d = m, and the M-step re-estimates the scale at
     every iteration (M-scale, c = 1.547, K = 0.199), cut-off 1. ``cutoff`` default 2.5.
-    ``extras``: ``u``, ``s_params``, ``s_scale``, ``s_iterations``. ``cov_params``: robustbase
+    ``details`` (:class:`~tmmkit.robust.details.MMDetails`): ``u``, ``s_params``, ``s_scale``,
+    ``s_iterations``. ``cov_params``: robustbase
     lmrob's ``.vcov.avar1`` (:func:`tmmkit.robust.inference.mm_covariance`; the thesis variant:
     the M sandwich H1).
     """
@@ -384,12 +393,12 @@ def mm_estimator(
                     n_best=n_best, tol=tol, max_iter=max_iter, seed=seed)
     A, y, p = check_inputs(A, y, weights)
     cut = (1.0 if variant == "thesis" else DEFAULT_CUTOFF) if cutoff is None else float(cutoff)
-    extras = {"s_params": S.params, "s_scale": S.scale, "s_iterations": S.iterations,
-              "variant": variant, "c": float(tuning)}
+    start = dict(s_params=S.params, s_scale=S.scale, s_iterations=S.iterations, variant=variant,
+                 c=float(tuning))
     if S.scale == 0.0:
-        return _outcome("mm", A, y, p, S.params, 0.0, tuning, cut, 0, True, extras)
+        return _outcome("mm", A, y, p, S.params, 0.0, tuning, cut, 0, True, MMDetails, **start)
     if variant == "thesis":
-        c_s, b_s, d_s = S.extras["c"], S.extras["b"], S.extras["d"]
+        c_s, b_s, d_s = S.details.c, S.details.b, S.details.d
 
         def scale(r: np.ndarray) -> float:
             return m_scale(r, c_s, b_s, d_s, zero_tol=zero_tolerance(y, np.sqrt(p)))
@@ -398,10 +407,10 @@ def mm_estimator(
     out = irls(A, y, Bisquare(tuning).weights, p=p, scale=scale, x0=S.params,
                tol=tol, max_iter=max_iter, method="mm")
     res = _outcome("mm", A, y, p, out.params, out.scale, tuning, cut, out.iterations,
-                   out.converged, extras)
+                   out.converged, MMDetails, **start)
     if variant == "thesis":  # the scale is re-estimated: the plain M sandwich
         inference = m_covariance(A, res.residuals, out.scale, Bisquare(tuning), p=p)
     else:
-        inference = mm_covariance(A, res.residuals, S.residuals, S.scale, tuning, S.extras["c"],
+        inference = mm_covariance(A, res.residuals, S.residuals, S.scale, tuning, S.details.c,
                                   p=p)
     return res.with_inference(inference)

@@ -1,30 +1,96 @@
-"""The one check of the a priori weights p_i (m,) that every robust estimator takes.
+"""The a priori weights p_i (m,) of every robust estimator: one check and one meaning.
 
-Two meanings, by the family of the estimator (stated by ``zero_allowed``):
-
-- the M-type, S/MM and rank estimators (IRLS on sqrt(p)-scaled rows) accept p_i = 0: the
-  observation takes no part (weight 0, never flagged);
-- the hard-trimming ones (LMS/LTS, Forward Search, RANSAC) whiten by sqrt(p) and need every
-  p_i > 0 (their subsets and h count observations).
-
-Default (None): ones. Units: p_i = sigma0^2 / sigma_i^2, dimensionless.
+p_i = sigma0^2 / sigma_i^2, dimensionless; default (None) ones. A weight must be finite and
+>= 0 (anything else is bad input: :class:`~tmmkit.errors.InputError`, a ValueError naming
+``weights``). A weight 0 means, for every method, that the observation is excluded: it is removed
+before the estimation (:func:`excludes_zero_weights`), so a fit with some zero weights is the fit
+of the data without those rows, bit for bit (the random subsets of LMS/LTS, the Forward Search
+and RANSAC are drawn among the rows kept, and h, the subset sizes and the trimming fractions count
+those rows). The result reports the excluded observations back (``RobustResult.excluded``):
+weight 0, never outliers, their residuals those of the final fit.
 """
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
 
+from tmmkit.adjustment.gauss_markov import check_design
 from tmmkit.errors import InputError
+from tmmkit.robust.subsets import given_subset
 
 
-def check_weights(weights: np.ndarray | None, m: int, *, zero_allowed: bool) -> np.ndarray:
-    """A priori weights p (m,), checked finite and >= 0 (``zero_allowed``) or > 0."""
+def check_weights(weights: np.ndarray | None, m: int) -> np.ndarray:
+    """A priori weights p (m,) checked finite and >= 0.
+
+    Parameters
+    ----------
+    weights : array_like (m,) or None
+        p_i = sigma0^2 / sigma_i^2 (dimensionless); None: ones.
+    m : int
+        Number of observations.
+
+    Returns
+    -------
+    numpy.ndarray
+        p as floats (m,).
+
+    Raises
+    ------
+    tmmkit.errors.InputError
+        When the shape is not (m,), or a weight is negative, NaN or infinite (the CLI's exit 2).
+    """
     if weights is None:
         return np.ones(m)
     p = np.asarray(weights, dtype=float)
-    ok = p.shape == (m,) and bool(np.all(np.isfinite(p)))
-    ok = ok and bool(np.all(p >= 0) if zero_allowed else np.all(p > 0))
-    if not ok:
-        what = "non-negative finite values" if zero_allowed else "finite positive numbers"
-        raise InputError(f"weights must be {m} {what}")
+    if p.shape != (m,) or not bool(np.all(np.isfinite(p))) or not bool(np.all(p >= 0)):
+        raise InputError(f"weights must be {m} finite non-negative numbers (0: observation "
+                         "excluded)")
+    if not np.any(p > 0):
+        raise InputError("weights: every observation has weight 0")
     return p
+
+
+def _local_subset(start: Any, rows: np.ndarray, m: int, n: int) -> np.ndarray:
+    """A start subset of the m observations (indices or mask) as indices into ``rows``."""
+    s = given_subset(start, m, n)
+    if not np.all(np.isin(s, rows)):
+        raise InputError("the start subset holds observations of weight 0 (excluded)")
+    return np.searchsorted(rows, s)
+
+
+def excludes_zero_weights(method: Callable[..., Any]) -> Callable[..., Any]:
+    """Give a robust estimator ``method(A, y, *, weights=None, **options)`` the one meaning of a
+    zero weight: the rows of weight 0 are removed, ``method`` fits the others, and the result is
+    re-expressed over all rows (:meth:`~tmmkit.robust.result.RobustResult.on_rows`: residuals
+    y - A x of the excluded rows from the final fit).
+
+    Options that refer to rows follow them: a ``start`` subset (indices or a mask of the m rows)
+    is renumbered, and ``hooks`` (:class:`~tmmkit.robust.hooks.ModelHooks`) see only the rows
+    kept (:meth:`~tmmkit.robust.hooks.ModelHooks.on_rows`).
+    """
+
+    @functools.wraps(method)
+    def fit_kept_rows(A: np.ndarray, y: np.ndarray, *, weights: np.ndarray | None = None,
+                      **options: Any):
+        A, y = check_design(A, y)
+        m, n = A.shape
+        p = check_weights(weights, m)
+        if weights is None or np.all(p > 0):
+            return method(A, y, weights=weights if weights is None else p, **options)
+        rows = np.flatnonzero(p > 0)
+        start = options.get("start")
+        if start is not None and not isinstance(start, str):
+            options["start"] = _local_subset(start, rows, m, n)
+        if options.get("hooks") is not None:
+            options["hooks"] = options["hooks"].on_rows(rows, m)
+        res = method(A[rows], y[rows], weights=p[rows], **options)
+        return res.on_rows(rows, y - A @ res.params)
+
+    return fit_kept_rows
+
+
+__all__ = ["check_weights", "excludes_zero_weights"]
