@@ -167,39 +167,39 @@ class GMDetails(MDetails):
 
 
 @dataclass(frozen=True, eq=False, kw_only=True)
-class SDetails(Details):
-    """The S-estimate (:func:`tmmkit.robust.s_mm.s_estimator`), bisquare rho."""
+class BisquareDetails(Details):
+    """What the S- and MM-estimates (:mod:`tmmkit.robust.s_mm`, bisquare rho) share."""
 
-    family: ClassVar[str] = "s"
     u: np.ndarray = field(metadata=PER_OBSERVATION)
     """Standardised residuals sqrt(p) e / s, dimensionless."""
     cutoff: float
     """Outliers: |u| > cutoff."""
     c: float
-    """Bisquare constant of the scale equation."""
+    """Bisquare constant: S, of the scale equation (1.54764); MM, of the M-step (4.685061, 95 %
+    efficiency)."""
+    variant: str
+    """``"standard"`` (robustbase; MM at the fixed S scale) or ``"thesis"`` (MM re-estimates the
+    scale)."""
+
+
+@dataclass(frozen=True, eq=False, kw_only=True)
+class SDetails(BisquareDetails):
+    """The S-estimate (:func:`tmmkit.robust.s_mm.s_estimator`)."""
+
+    family: ClassVar[str] = "s"
     b: float
     """K / rho(inf) (0.5: 50 % breakdown)."""
     d: float
     """Divisor of the scale equation (m - n, or m for the thesis variant)."""
-    variant: str
-    """``"standard"`` (robustbase) or ``"thesis"``."""
     candidate_scales: np.ndarray
     """M-scales of the fully refined best candidates of FAST-S (units of y)."""
 
 
 @dataclass(frozen=True, eq=False, kw_only=True)
-class MMDetails(Details):
+class MMDetails(BisquareDetails):
     """The MM-estimate (:func:`tmmkit.robust.s_mm.mm_estimator`) and its S start."""
 
     family: ClassVar[str] = "mm"
-    u: np.ndarray = field(metadata=PER_OBSERVATION)
-    """Standardised residuals sqrt(p) e / s, dimensionless."""
-    cutoff: float
-    """Outliers: |u| > cutoff."""
-    c: float
-    """Bisquare constant of the M-step (4.685061: 95 % efficiency)."""
-    variant: str
-    """``"standard"`` (fixed S scale, robustbase lmrob) or ``"thesis"`` (scale re-estimated)."""
     s_params: np.ndarray
     """The S-estimate x_S (n,), start of the M-step."""
     s_scale: float

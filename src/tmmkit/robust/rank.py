@@ -215,9 +215,8 @@ def rank(
         raise InputError(f"unknown scores {scores!r}; expected one of {', '.join(SCORES)}")
     if not (np.isfinite(cutoff) and cutoff > 0):
         raise InputError(f"cutoff must be a positive number, got {cutoff!r}")
-    used = p > 0
-    sq = np.sqrt(p[used])
-    Au, yu = A[used] * sq[:, None], y[used] * sq
+    sq = np.sqrt(p)
+    Au, yu = A * sq[:, None], y * sq
     m, n = Au.shape
     wls(Au, yu)  # rank check: SingularMatrixError on a rank-deficient design
     t = _intercept_direction(Au)
@@ -246,11 +245,10 @@ def rank(
     eu = yu - Au @ x
     centred = snap_zero(eu - np.median(eu), zero_tolerance(yu))
     s = mad(centred)
-    u = np.zeros_like(e)
     if s > 0:
-        u[used] = centred / s
+        u = centred / s
     else:  # more than half the residuals equal: those off the common value are outliers
-        u[used] = np.where(centred != 0, np.copysign(np.inf, centred), 0.0)
+        u = np.where(centred != 0, np.copysign(np.inf, centred), 0.0)
     outliers = np.abs(u) > cutoff
     if scores == "wilcoxon":
         inference = rank_covariance(Au, eu, t is not None)
@@ -260,7 +258,7 @@ def rank(
         method="rank",
         params=x,
         residuals=e,
-        weights=np.where(used & ~outliers, 1.0, 0.0),
+        weights=np.where(outliers, 0.0, 1.0),
         outliers=outliers,
         scale=float(s),
         iterations=iterations,

@@ -223,10 +223,10 @@ def _variant_settings(
 
 
 def _standardised(A: np.ndarray, y: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rows with p > 0, scaled by sqrt(p): the unit-weight problem."""
-    used = p > 0
-    sp = np.sqrt(p[used])
-    return A[used] * sp[:, None], y[used] * sp
+    """Rows scaled by sqrt(p): the unit-weight problem (rows of weight 0 are excluded before,
+    :func:`tmmkit.robust.weights.excludes_zero_weights`)."""
+    sp = np.sqrt(p)
+    return A * sp[:, None], y * sp
 
 
 def _outcome(
@@ -249,13 +249,13 @@ def _outcome(
     sp = np.sqrt(p)
     if s > 0:
         u = sp * e / s
-        w = np.where(p > 0, Bisquare(c_w).weights(u), 0.0)
-        outliers = (np.abs(u) > cutoff) & (p > 0)
+        w = Bisquare(c_w).weights(u)
+        outliers = np.abs(u) > cutoff
     else:  # exact fit of more than half the data
         nonzero = np.abs(sp * e) > zero_tolerance(y, sp)
         u = np.where(nonzero, np.copysign(np.inf, e), 0.0)
-        w = np.where((p > 0) & ~nonzero, 1.0, 0.0)
-        outliers = (p > 0) & nonzero
+        w = np.where(nonzero, 0.0, 1.0)
+        outliers = nonzero
     return RobustResult(
         method=method,
         params=x,
