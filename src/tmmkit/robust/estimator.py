@@ -118,7 +118,7 @@ class RobustRegressor(*_BASES):
             self.intercept_, self.coef_ = float(res.params[0]), res.params[1:].copy()
         else:
             self.intercept_, self.coef_ = 0.0, res.params.copy()
-        self.inlier_mask_ = ~res.outliers
+        self.inlier_mask_ = res.inliers
         self.scale_ = res.scale
         return self
 
