@@ -13,9 +13,10 @@ One frozen dataclass per family, held by ``RobustResult.details`` (``res.details
 
 Fields that refer to observations are of two kinds, marked in their metadata: per-observation
 values (arrays of length m, :data:`PER_OBSERVATION`, :data:`WEIGHT_PER_OBSERVATION`) and
-observation indices (0-based, :data:`OBSERVATION_INDICES`). :meth:`Details.on_rows` re-expresses the details of a fit of some of
-the observations (those of non-zero a priori weight, :mod:`tmmkit.robust.weights`) over all of
-them; :meth:`Details.to_dict` is their JSON form, part of
+observation indices (0-based, :data:`OBSERVATION_INDICES`). :meth:`Details.on_rows`
+re-expresses the details of a fit of some of the observations (those of non-zero a priori
+weight, :mod:`tmmkit.robust.weights`) over all of them; :meth:`Details.to_dict` is their JSON
+form, part of
 :meth:`tmmkit.robust.result.RobustResult.to_dict`.
 """
 
@@ -81,7 +82,8 @@ class Details:
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dictionary: ``family`` and every field (arrays as lists)."""
-        return {"family": self.family, **{f.name: plain(getattr(self, f.name)) for f in fields(self)}}
+        out = {f.name: plain(getattr(self, f.name)) for f in fields(self)}
+        return {"family": self.family, **out}
 
     def on_rows(self, rows: np.ndarray, m: int) -> Self:
         """These details of a fit of the observations ``rows`` (sorted 0-based indices into m

@@ -49,9 +49,10 @@ moved too far or the candidates run out. The subsets and r_min are those of the 
 step instead of O(m n^2). As FSDA's ``FSRmdr``, r_min is monitored at every step; FSDA's
 ``bsbsteps`` (which steps' subsets are stored) is ``subset_steps`` here (none by default).
 
-``details`` (:class:`~tmmkit.robust.details.ForwardSearchDetails`): ``monitoring`` (array (k, r_min)), ``envelopes`` (dict quantile -> array over
-k = init ... m - 1, for the quantiles of :data:`~tmmkit.robust.fs_envelopes.QUANTILES`),
-``entry_order`` (units in the order in which they last entered the subset),
+``details`` (:class:`~tmmkit.robust.details.ForwardSearchDetails`): ``monitoring`` (array
+(k, r_min)), ``envelopes`` (dict quantile -> array over k = init ... m - 1, for the quantiles
+of :data:`~tmmkit.robust.fs_envelopes.QUANTILES`), ``entry_order`` (units in the order in
+which they last entered the subset),
 ``coef_trajectory`` (rows (k, b_k)), ``scale_trajectory`` (rows (k, s_k)), ``signal_m``,
 ``stop_m``, ``init``, ``reason``, ``start``, ``start_subset`` and ``subsets`` ({k: the units
 of the subset of size k} for the sizes in ``subset_steps``). ``cov_params``: least squares

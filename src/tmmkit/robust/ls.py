@@ -2,8 +2,9 @@
 
 The parameters are the plain (weighted) least-squares estimate on all observations, as a
 geodesist reports it; the outliers are those rejected by iterative data snooping. ``details``
-(:class:`~tmmkit.robust.details.LSDetails`) holds the reliability of the full fit: redundancy numbers, standardised residuals, their critical
-value, MDB, and the parameters re-estimated without the rejected observations.
+(:class:`~tmmkit.robust.details.LSDetails`) holds the reliability of the full fit: redundancy
+numbers, standardised residuals, their critical value, MDB, and the parameters re-estimated
+without the rejected observations.
 """
 
 from __future__ import annotations

@@ -18,8 +18,9 @@ weighted least-squares start, with the weights omega(u) = psi(u)/u of the norm o
 
 Outliers. Default ``flag="weight"``: the thesis's definition, robust weight omega(u) < 1, i.e.
 |u| > k for Huber and Mallows, |u| > a for Hampel (for Mallows the leverage weight is not part of
-the flag). ``flag="cutoff"``: |u| > ``cutoff`` (default 2.5). ``details.u`` holds u (:class:`~tmmkit.robust.details.MDetails`,
-:class:`~tmmkit.robust.details.GMDetails` for Mallows). Rows of a priori weight 0 are excluded
+the flag). ``flag="cutoff"``: |u| > ``cutoff`` (default 2.5). ``details.u`` holds u
+(:class:`~tmmkit.robust.details.MDetails`, :class:`~tmmkit.robust.details.GMDetails` for
+Mallows). Rows of a priori weight 0 are excluded
 (:func:`tmmkit.robust.weights.excludes_zero_weights`).
 MASS::rlm (``scale.est = "MAD"``, LS start): ``scale="mad0"`` with rlm's stopping rule
 (``criterion="residuals"``, ``tol=1e-4``) matches its coefficients to 1e-4 relative;

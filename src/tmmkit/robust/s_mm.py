@@ -334,10 +334,11 @@ def s_estimator(
     cutoff : outlier if |u| = |e / s| > cutoff (default 2.5; thesis variant 6).
     n_starts, n_refine, n_best, tol, max_iter, seed : FAST-S settings (see module docstring).
 
-    ``details`` (:class:`~tmmkit.robust.details.SDetails`): ``u``, ``candidate_scales`` (the fully refined best candidates), ``c``, ``b``,
-    ``d``. ``cov_params``: robustbase's ``.vcov.w`` as lmrob's S fit, with the bisquare at c
-    (:func:`tmmkit.robust.inference.vcov_w`); None for an exact fit. Exact fit (more than half the data on one fit): ``scale`` 0 and every observation with
-    a non-zero residual flagged.
+    ``details`` (:class:`~tmmkit.robust.details.SDetails`): ``u``, ``candidate_scales`` (the
+    fully refined best candidates), ``c``, ``b``, ``d``. ``cov_params``: robustbase's
+    ``.vcov.w`` as lmrob's S fit, with the bisquare at c (:func:`tmmkit.robust.inference.vcov_w`);
+    None for an exact fit. Exact fit (more than half the data on one fit): ``scale`` 0 and every
+    observation with a non-zero residual flagged.
     """
     A, y, p = check_inputs(A, y, weights)
     check_iteration_options(tol, max_iter)
