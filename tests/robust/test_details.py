@@ -11,23 +11,22 @@ import pytest
 from tmmkit.robust import METHODS, fit
 from tmmkit.robust import details as dt
 
+M_KEYS = "u total_weights step_weights flag tuning scale_kind"
+LXS_KEYS = "h objective raw_params raw_scale reweight_scale n_subsets exhaustive cutoff"
+
 # method -> (details class, the keys its former ``extras`` dict held)
 FAMILIES = {
     "ls": (dt.LSDetails, "std_params cofactor redundancy redundancy_numbers w w_critical test mdb "
                          "delta0 rejection_order params_cleaned sigma0_cleaned"),
-    "huber": (dt.MDetails, "u total_weights step_weights flag tuning scale_kind"),
-    "hampel": (dt.MDetails, "u total_weights step_weights flag tuning scale_kind"),
-    "mallows": (dt.GMDetails, "u total_weights step_weights flag tuning scale_kind leverage "
-                              "redundancy_numbers variant"),
-    "mallows-mcd": (dt.GMDetails, "u total_weights step_weights flag tuning scale_kind leverage "
-                                  "robust_distances distance_cutoff"),
+    "huber": (dt.MDetails, M_KEYS),
+    "hampel": (dt.MDetails, M_KEYS),
+    "mallows": (dt.GMDetails, M_KEYS + " leverage redundancy_numbers variant"),
+    "mallows-mcd": (dt.GMDetails, M_KEYS + " leverage robust_distances distance_cutoff"),
     "s": (dt.SDetails, "u cutoff candidate_scales c b d variant"),
     "mm": (dt.MMDetails, "u cutoff s_params s_scale s_iterations variant c"),
     "rank": (dt.RankDetails, "dispersion u exact gap scores intercept_shift cutoff"),
-    "lms": (dt.LXSDetails, "h objective raw_params raw_scale reweight_scale n_subsets exhaustive "
-                           "cutoff best_subset"),
-    "lts": (dt.LXSDetails, "h objective raw_params raw_scale reweight_scale n_subsets exhaustive "
-                           "cutoff"),
+    "lms": (dt.LXSDetails, LXS_KEYS + " best_subset"),
+    "lts": (dt.LXSDetails, LXS_KEYS),
     "forward-search": (dt.ForwardSearchDetails, "monitoring envelopes entry_order coef_trajectory "
                        "scale_trajectory signal_m stop_m init reason rule start start_subset "
                        "subsets"),
