@@ -18,15 +18,16 @@ D is convex and piecewise linear in x, so its minimum is reached exactly:
   differences (m(m-1)/2 rows); with sign scores D is the L1 fit with an intercept (m rows);
 - beyond, with Wilcoxon scores: IRLS with the weights of Tab 6, w_i = a(R(e_i)) / (e_i - med(e))
   (Sievers & Abebe 2004), from LS, as a start, then Kelley's cutting planes on D, whose LP lower
-  bound certifies the optimum: ``extras["gap"]`` (D - lower bound) and ``extras["exact"]``
+  bound certifies the optimum: ``details.gap`` (D - lower bound) and ``details.exact``
   (gap <= 1e-10 D reached within ``max_cuts``).
 The thesis's Tab 7 "Wilcoxon" weights (independent of the residuals) do not minimise any
 dispersion: they are not implemented.
 
 Scale and outliers: the scale is the MAD of the residuals about their median (eq 3) and the
-outliers are |u| > ``cutoff`` (default 2.5), u = (e - med(e)) / scale (in ``extras["u"]``); the
+outliers are |u| > ``cutoff`` (default 2.5), u = (e - med(e)) / scale (in ``details.u``); the
 weights are 1 for inliers and 0 for outliers (R-estimation has no weights of its own).
-A priori weights p_i scale the rows by sqrt(p_i) (observations with p_i = 0 are left out).
+A priori weights p_i scale the rows by sqrt(p_i); rows of weight 0 are excluded
+(:func:`tmmkit.robust.weights.excludes_zero_weights`).
 """
 
 from __future__ import annotations
@@ -37,10 +38,12 @@ from scipy.optimize import linprog
 
 from tmmkit.adjustment.gauss_markov import wls
 from tmmkit.errors import InputError, NumericalError, SingularMatrixError
+from tmmkit.robust.details import RankDetails
 from tmmkit.robust.inference import rank_covariance, sign_covariance
 from tmmkit.robust.irls import check_inputs, check_iteration_options, snap_zero, zero_tolerance
 from tmmkit.robust.result import RobustResult
 from tmmkit.robust.scale import mad
+from tmmkit.robust.weights import excludes_zero_weights
 
 SCORES = ("wilcoxon", "sign")
 DEFAULT_CUTOFF = 2.5
@@ -178,6 +181,7 @@ def _kelley(
     return x0 + Z @ best_z, max(gap, 0.0), max_iter, False
 
 
+@excludes_zero_weights
 def rank(
     A: np.ndarray,
     y: np.ndarray,
@@ -189,7 +193,7 @@ def rank(
     tol: float = 1e-10,
     max_iter: int = 200,
     max_cuts: int = 2000,
-) -> RobustResult:
+) -> RobustResult[RankDetails]:
     """R-estimate of y = A x minimising Jaeckel's dispersion (see the module docstring).
 
     Parameters
@@ -200,8 +204,9 @@ def rank(
     tol, max_iter : of the IRLS used beyond ``max_pairs``.
     max_cuts : cutting planes allowed to certify the optimum beyond ``max_pairs``.
 
-    ``extras``: ``dispersion`` (D at the estimate), ``u``, ``exact`` (True when solved by LP),
-    ``intercept_shift`` (median shift applied, or None without intercept direction).
+    ``details`` (:class:`~tmmkit.robust.details.RankDetails`): ``dispersion`` (D at the
+    estimate), ``u``, ``exact`` (True when certified), ``gap``, ``intercept_shift`` (median shift
+    applied, or None without intercept direction).
     ``cov_params``: Rfit's tau-based covariance (:func:`tmmkit.robust.inference.rank_covariance`).
     """
     A, y, p = check_inputs(A, y, weights)
@@ -210,9 +215,8 @@ def rank(
         raise InputError(f"unknown scores {scores!r}; expected one of {', '.join(SCORES)}")
     if not (np.isfinite(cutoff) and cutoff > 0):
         raise InputError(f"cutoff must be a positive number, got {cutoff!r}")
-    used = p > 0
-    sq = np.sqrt(p[used])
-    Au, yu = A[used] * sq[:, None], y[used] * sq
+    sq = np.sqrt(p)
+    Au, yu = A * sq[:, None], y * sq
     m, n = Au.shape
     wls(Au, yu)  # rank check: SingularMatrixError on a rank-deficient design
     t = _intercept_direction(Au)
@@ -241,11 +245,10 @@ def rank(
     eu = yu - Au @ x
     centred = snap_zero(eu - np.median(eu), zero_tolerance(yu))
     s = mad(centred)
-    u = np.zeros_like(e)
     if s > 0:
-        u[used] = centred / s
+        u = centred / s
     else:  # more than half the residuals equal: those off the common value are outliers
-        u[used] = np.where(centred != 0, np.copysign(np.inf, centred), 0.0)
+        u = np.where(centred != 0, np.copysign(np.inf, centred), 0.0)
     outliers = np.abs(u) > cutoff
     if scores == "wilcoxon":
         inference = rank_covariance(Au, eu, t is not None)
@@ -255,18 +258,18 @@ def rank(
         method="rank",
         params=x,
         residuals=e,
-        weights=np.where(used & ~outliers, 1.0, 0.0),
+        weights=np.where(outliers, 0.0, 1.0),
         outliers=outliers,
         scale=float(s),
         iterations=iterations,
         converged=True,
-        extras={
-            "dispersion": dispersion(eu, scores),
-            "u": u,
-            "exact": exact,
-            "gap": gap,
-            "scores": scores,
-            "intercept_shift": shift,
-            "cutoff": cutoff,
-        },
+        details=RankDetails(
+            dispersion=dispersion(eu, scores),
+            u=u,
+            exact=exact,
+            gap=gap,
+            scores=scores,
+            intercept_shift=shift,
+            cutoff=cutoff,
+        ),
     ).with_inference(inference)
