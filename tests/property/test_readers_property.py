@@ -3,6 +3,7 @@ result or a one-line TmmkitError naming the file, never another exception (issue
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
@@ -14,6 +15,7 @@ from strategies import (
     SLOW,
     checksum,
     csv_rows,
+    file_from,
     lines_text,
     only_tmmkit_errors,
 )
@@ -25,7 +27,7 @@ from tmmkit.io.gpx import read_gpx
 from tmmkit.io.nmea import read_nmea
 from tmmkit.io.odometer import read_odometer, read_odometer_csv
 from tmmkit.io.smartloc import COLUMNS, read_smartloc
-from tmmkit.io.tables import read_table
+from tmmkit.io.tables import _read_lines, _read_plain, read_table
 from tmmkit.photo.camera import read_camera_toml
 from tmmkit.photo.tiepoints import read_tiepoints
 
@@ -74,6 +76,25 @@ def test_csv_table(content, allow_empty):
     only_tmmkit_errors(
         "CSV table", lambda p: read_table(p, allow_empty=allow_empty), content, ".csv"
     )
+
+
+@FAST
+@given(CSV_TEXT, st.sampled_from([None, True, False]))
+def test_csv_table_plain_reader_equals_line_reader(content, header):
+    """numpy's reader of plain files (io.tables._read_plain) gives the line-by-line reader's
+    table exactly (columns, values bit for bit, line numbers) wherever it takes the file."""
+    p = file_from(content, ".csv")
+    try:
+        plain = _read_plain(p, header)
+        if plain is None:
+            return
+        lines = _read_lines(p, header, False)
+        assert (plain.columns, plain.header) == (lines.columns, lines.header)
+        assert np.array_equal(plain.lines, lines.lines)
+        assert plain.data.tobytes() == lines.data.tobytes()
+    finally:
+        p.unlink(missing_ok=True)
+        p.parent.rmdir()
 
 
 @FAST

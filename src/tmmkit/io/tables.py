@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import os
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -49,10 +50,62 @@ def read_table(
     have as many cells as the first; every cell must be a finite number. Errors name the file,
     the 1-based line and the column. ``allow_empty``: an empty cell is read as NaN (a missing
     value) instead of being an error.
+
+    A plain file (one header line or none, then one row of finite numbers per line, no blank
+    or quoted lines) is parsed by numpy's C reader without holding the text
+    (:func:`_read_plain`); any other file, and every file with a bad cell, goes through the
+    line-by-line reader (:func:`_read_lines`) that names the bad line.
     """
     p = Path(path)
     if not p.is_file():
         raise InputError(f"{p}: no such file")
+    table = _read_plain(p, header)
+    return table if table is not None else _read_lines(p, header, allow_empty)
+
+
+def _line_count(p: Path) -> int:
+    """The number of lines of file ``p`` (a last line without its newline counted), read in
+    chunks."""
+    n, last = 0, b"\n"
+    with open(p, "rb") as f:
+        while chunk := f.read(1 << 24):
+            n += chunk.count(b"\n")
+            last = chunk[-1:]
+    return n + (last != b"\n")
+
+
+def _read_plain(p: Path, header: bool | None) -> Table | None:
+    """The table of a plain file (:func:`read_table`) by ``np.loadtxt``: the same correctly
+    rounded values as ``float``, memory of the result only; None when the file is not plain
+    (then :func:`_read_lines` reads it, or names its first bad line)."""
+    try:
+        with open(p, encoding="utf-8-sig", newline="") as f:
+            first_line = f.readline()
+            first = [c.strip() for c in next(csv.reader([first_line.rstrip("\r\n")]), [])]
+            if not any(first) or (len(first) == 1 and len(first[0].split()) > 1):
+                return None
+            if header is None:
+                header = not all(_is_number(c) for c in first)
+            if not header:
+                f.seek(0)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # an empty body: "input contained no data"
+                data = np.loadtxt(f, delimiter=",", comments=None, dtype=float, ndmin=2)
+    except (ValueError, OverflowError, UnicodeDecodeError):
+        return None
+    n_head = int(header)
+    if (data.shape != (_line_count(p) - n_head, len(first)) or data.shape[0] == 0
+            or not np.isfinite(data).all()):
+        return None
+    columns = ([c.strip('"') for c in first] if header else
+               [f"x{j + 1}" for j in range(len(first))])
+    lines = np.arange(n_head + 1, n_head + 1 + data.shape[0])
+    return Table(path=p, columns=columns, data=data, header=header, lines=lines)
+
+
+def _read_lines(p: Path, header: bool | None, allow_empty: bool) -> Table:
+    """:func:`read_table` line by line (csv module, every cell checked, errors naming the
+    first bad line and column)."""
     try:
         text = p.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError as e:
