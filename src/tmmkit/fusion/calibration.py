@@ -95,6 +95,41 @@ def dead_reckoning(
     return np.column_stack([e + de, n + dn])
 
 
+def _dead_reckoning_jacobian(t, v, w, p, lever_arm):
+    """The path of :func:`dead_reckoning` and its derivatives with respect to
+    p = (e0, n0, theta0, k, b) in closed form, at every epoch of ``t``: returns
+    (path (N, 2), d path / d theta0 (N, 2), d path / d k (N, 2), d path / d b (N, 2)); the
+    derivatives of e, n with respect to e0, n0 are 1 and 0.
+
+    With I(t) = int k v (cos, sin) dt (trapezoidal, as the path): d/d theta0 turns I and the
+    lever offset by 90 degrees, (-I_n, I_e); d/dk = I / k; theta depends on b through
+    -(t - t_0), so d/db = int k v (sin, -cos) (t - t_0) dt plus the lever offset turned by
+    90 degrees times -(t - t_0)."""
+    e0, n0, th0, k, b = p
+    ww = (np.zeros_like(v) if w is None else w) - b
+    th = th0 + cumulative_trapezoid(ww, t, initial=0.0)
+    kc, ks = k * v * np.cos(th), k * v * np.sin(th)
+    Ie = cumulative_trapezoid(kc, t, initial=0.0)
+    In = cumulative_trapezoid(ks, t, initial=0.0)
+    de, dn = lever_offset(th, lever_arm)
+    tau = t - t[0]
+    Jb = np.column_stack([cumulative_trapezoid(ks * tau, t, initial=0.0) + dn * tau,
+                          -cumulative_trapezoid(kc * tau, t, initial=0.0) - de * tau])
+    path = np.column_stack([e0 + Ie + de, n0 + In + dn])
+    Jth = np.column_stack([-In - dn, Ie + de])
+    Jk = np.column_stack([Ie, In]) / k
+    return path, Jth, Jk, Jb
+
+
+def _soft_l1(r: np.ndarray, f: float) -> tuple[float, np.ndarray, np.ndarray]:
+    """The soft-L1 loss of residuals ``r`` at scale ``f`` as scipy's ``least_squares`` defines
+    it, cost = f^2 / 2 sum rho(z), rho(z) = 2 (sqrt(1 + z) - 1), z = (r / f)^2; returns (cost,
+    the IRLS weights rho'(z) = (1 + z)^-1/2, the Gauss-Newton row weights rho'(z) + 2 z rho''(z)
+    = (1 + z)^-3/2 of the covariance)."""
+    q = 1.0 + (r / f) ** 2
+    return float(f * f * np.sum(np.sqrt(q) - 1.0)), q**-0.5, q**-1.5
+
+
 def calibrate_by_dead_reckoning(
     fixes_t: np.ndarray,
     fixes_en: np.ndarray,
@@ -106,16 +141,25 @@ def calibrate_by_dead_reckoning(
     lever_arm: tuple[float, float] = (0.0, 0.0),
     scale_prior_sigma: float = 0.01,
     robust_scale: float = 10.0,
+    max_iterations: int = 100,
+    tolerance: float = 1e-10,
 ) -> OdometerCorrection:
     """Odometer scale and yaw-rate bias from the whole drive at once: the dead-reckoned path
-    (:func:`dead_reckoning`) is fitted to the GNSS fixes by robust nonlinear least squares
-    (scipy's ``least_squares`` with the soft-L1 loss, ``robust_scale`` [m] = where it turns from
-    quadratic to linear), unknowns (e0, n0, theta0, k, b), the fixes taken at the antenna's
-    ``lever_arm`` (forward, left) [m], with a prior k ~ N(1, s^2),
-    s = ``scale_prior_sigma``, that keeps the scale sensible when GNSS biases are larger than what
-    a scale error does. Returns k and b with the standard deviations of the fit."""
-    from scipy.optimize import least_squares
+    (:func:`dead_reckoning`) at the odometer epochs is fitted to the GNSS fixes (interpolated
+    linearly to those epochs, where a fix is within 1.5 fix spacings) by robust nonlinear least
+    squares with the soft-L1 loss (``robust_scale`` [m] = where it turns from quadratic to
+    linear), unknowns (e0, n0, theta0, k, b), the fixes taken at the antenna's ``lever_arm``
+    (forward, left) [m], with a prior k ~ N(1, s^2), s = ``scale_prior_sigma``, that keeps the
+    scale sensible when GNSS biases are larger than what a scale error does. Returns k and b
+    with the standard deviations of the fit, s^2 (J' W J)^-1, s^2 = 2 cost / (rows - 5).
 
+    Solved by iteratively reweighted Gauss-Newton on the 5 x 5 normal equations, the
+    Jacobian in closed form (:func:`_dead_reckoning_jacobian`), step halving where the cost
+    does not decrease, until the step is below ``tolerance`` in the units (10 m, 10 m, 0.1 rad,
+    0.01, 1e-3 rad/s): memory of a few vectors over the odometer epochs, no matrix of them.
+    The objective and the minimiser are those of scipy's ``least_squares(loss="soft_l1")``
+    (tests/fusion/test_calibration.py: the same estimates to 1e-7 of the scale, 1e-9 rad/s of
+    the bias, 1 % of their sigmas)."""
     G = np.column_stack(
         [
             np.interp(odo_t, fixes_t, fixes_en[:, 0], left=np.nan, right=np.nan),
@@ -129,30 +173,71 @@ def calibrate_by_dead_reckoning(
     ok = np.isfinite(G).all(axis=1) & (nearest <= 1.5 * spacing + 1e-9)
     if ok.sum() < 20:
         return OdometerCorrection()
+    G = G[ok]
     sp = robust_scale / scale_prior_sigma
+    units = np.array([10.0, 10.0, 0.1, 0.01, 1e-3])
 
-    def residuals(p):
-        r = (dead_reckoning(odo_t, v, w, p, lever_arm) - G)[ok].ravel()
-        return np.append(r, sp * (p[3] - 1.0))
+    def cost_of(p):
+        r = dead_reckoning(odo_t, v, w, p, lever_arm)[ok] - G
+        return _soft_l1(np.append(r.ravel(), sp * (p[3] - 1.0)), robust_scale)[0]
 
-    i0 = int(np.flatnonzero(ok)[0])
-    p0 = np.array([G[i0, 0], G[i0, 1], theta0, 1.0, 0.0])
-    sol = least_squares(
-        residuals, p0, loss="soft_l1", f_scale=robust_scale, x_scale=[10, 10, 0.1, 0.01, 1e-3]
-    )
-    if not sol.success:
+    def linearise(p):
+        path, Jth, Jk, Jb = _dead_reckoning_jacobian(odo_t, v, w, p, lever_arm)
+        r = path[ok] - G
+        r_prior = sp * (p[3] - 1.0)
+        cost, wr, wc = _soft_l1(np.append(r.ravel(), r_prior), robust_scale)
+        # the derivatives by theta0, k, b of the east and of the north rows, (3, epochs) each
+        D = [np.stack([J[ok, i] for J in (Jth, Jk, Jb)]) for i in (0, 1)]
+        return cost, r, r_prior, D, wr, wc
+
+    def normal(r, r_prior, D, w_hess, w_grad):
+        """J' W J (weights ``w_hess``) and J' W r (weights ``w_grad``) over the rows (e, n of
+        each epoch; the prior row): an east row is (1, 0, D_e), a north row (0, 1, D_n)."""
+        N, g = np.zeros((5, 5)), np.zeros(5)
+        for i in (0, 1):
+            wh, wg = w_hess[i:-1:2], w_grad[i:-1:2] * r[:, i]
+            Dw = D[i] * wh
+            N[i, i] = wh.sum()
+            N[i, 2:] = N[2:, i] = Dw.sum(axis=1)
+            N[2:, 2:] += Dw @ D[i].T
+            g[i] = wg.sum()
+            g[2:] += D[i] @ wg
+        N[3, 3] += w_hess[-1] * sp * sp
+        g[3] += w_grad[-1] * sp * r_prior
+        return N, g
+
+    p = np.array([G[0, 0], G[0, 1], theta0, 1.0, 0.0])
+    cost, r, r_prior, D, wr, wc = linearise(p)
+    converged = False
+    for _ in range(max_iterations):
+        N, g = normal(r, r_prior, D, wc, wr)
+        try:
+            step = -np.linalg.solve(N, g)
+        except np.linalg.LinAlgError:
+            return OdometerCorrection()
+        for _ in range(30):
+            if cost_of(p + step) <= cost:
+                break
+            step = 0.5 * step
+        else:
+            break
+        p = p + step
+        cost, r, r_prior, D, wr, wc = linearise(p)
+        if np.max(np.abs(step) / units) < tolerance:
+            converged = True
+            break
+    if not converged or not np.all(np.isfinite(p)):
         return OdometerCorrection()
-    J = sol.jac
-    dof = max(J.shape[0] - J.shape[1], 1)
-    s2 = 2.0 * sol.cost / dof
+    dof = max(2 * len(r) + 1 - 5, 1)
+    s2 = 2.0 * cost / dof
     try:
-        cov = np.linalg.inv(J.T @ J) * s2
+        cov = np.linalg.inv(normal(r, r_prior, D, wc, wr)[0]) * s2
         sd = np.sqrt(np.clip(np.diag(cov), 0, None))
     except np.linalg.LinAlgError:
         sd = np.full(5, np.nan)
     return OdometerCorrection(
-        scale=float(sol.x[3]),
-        yaw_rate_bias=float(sol.x[4]),
+        scale=float(p[3]),
+        yaw_rate_bias=float(p[4]),
         scale_std=float(sd[3]),
         bias_std=float(sd[4]),
         n_epochs=int(ok.sum()),
