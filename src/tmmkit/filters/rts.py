@@ -14,11 +14,13 @@ All gains are computed in one batched solve.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from tmmkit.errors import InputError, NumericalError
 from tmmkit.filters.result import FilterResult
-from tmmkit.motion.angles import wrap
+from tmmkit.motion.angles import INV_TWO_PI, TWO_PI, wrap
 
 
 def rts_backward(x, P, x_pred, P_pred, cross, angle, after=None) -> tuple[np.ndarray, np.ndarray]:
@@ -41,14 +43,18 @@ def rts_backward(x, P, x_pred, P_pred, cross, angle, after=None) -> tuple[np.nda
         raise NumericalError("smoother: a predicted covariance is singular") from None
     Bt = np.swapaxes(B, -1, -2)
     last = K - 1 if after is not None else K - 2
+    x_next, P_next = (xs_n, Ps_n) if after is not None else (xs[K - 1], Ps[K - 1])
+    heading = [int(i) for i in angle]
     for k in range(last, -1, -1):
-        x_next, P_next = (xs_n, Ps_n) if k == K - 1 else (xs[k + 1], Ps[k + 1])
         d = x_next - xp[k]
-        if angle.size:
-            d[angle] = wrap(d[angle])
-        xs[k] = x[k] + B[k] @ d
-        Pk = P[k] + B[k] @ (P_next - Pp[k]) @ Bt[k]
+        for i in heading:  # wrap() of one number: the same floating-point operations
+            a = float(d[i])
+            d[i] = a - TWO_PI * math.floor((a + math.pi) * INV_TWO_PI)
+        Bk = B[k]
+        xs[k] = x[k] + Bk @ d
+        Pk = P[k] + Bk @ (P_next - Pp[k]) @ Bt[k]
         Ps[k] = 0.5 * (Pk + Pk.T)
+        x_next, P_next = xs[k], Ps[k]
     if angle.size:
         xs[:, angle] = wrap(xs[:, angle])
     return xs, Ps

@@ -8,14 +8,15 @@ from __future__ import annotations
 
 import numpy as np
 
-_TWO_PI = 2.0 * np.pi
-_INV_TWO_PI = 1.0 / _TWO_PI
+TWO_PI = 2.0 * np.pi
+INV_TWO_PI = 1.0 / TWO_PI
+"""2 pi and 1 / (2 pi): :func:`wrap`'s constants (for loops that wrap one number the same way)."""
 
 
 def wrap(angle: np.ndarray | float) -> np.ndarray:
     """Wrap angles [rad] to [-pi, pi)."""
     a = np.asarray(angle, dtype=float)
-    return a - _TWO_PI * np.floor((a + np.pi) * _INV_TWO_PI)
+    return a - TWO_PI * np.floor((a + np.pi) * INV_TWO_PI)
 
 
 def circular_mean(
