@@ -23,6 +23,26 @@ from tmmkit.filters.result import FilterResult
 from tmmkit.motion.angles import INV_TWO_PI, TWO_PI, wrap
 
 
+def _gains(P_pred: np.ndarray, cross: np.ndarray) -> np.ndarray:
+    """The smoother gains B = C P_pred^-1 of a stack of steps (one batched solve)."""
+    try:
+        return np.swapaxes(np.linalg.solve(P_pred, np.swapaxes(cross, -1, -2)), -1, -2)
+    except np.linalg.LinAlgError:
+        raise NumericalError("smoother: a predicted covariance is singular") from None
+
+
+def _step(x, P, B, x_pred_next, P_pred_next, x_next, P_next, heading: list[int]):
+    """One RTS step (module docstring): (x_k|N, P_k|N) from the step's filtered state, gain and
+    the next event's prediction and smoothed state; the heading difference wrapped as one float
+    (the same floating-point operations as :func:`tmmkit.motion.angles.wrap`)."""
+    d = x_next - x_pred_next
+    for i in heading:
+        a = float(d[i])
+        d[i] = a - TWO_PI * math.floor((a + math.pi) * INV_TWO_PI)
+    Pk = P + B @ (P_next - P_pred_next) @ B.T
+    return x + B @ d, 0.5 * (Pk + Pk.T)
+
+
 def rts_backward(x, P, x_pred, P_pred, cross, angle, after=None) -> tuple[np.ndarray, np.ndarray]:
     """The RTS recursion (module docstring) over events 0..K-1 of one run or window; returns
     (x_smooth, P_smooth), headings wrapped at the state indices ``angle``.
@@ -33,27 +53,18 @@ def rts_backward(x, P, x_pred, P_pred, cross, angle, after=None) -> tuple[np.nda
     K = x.shape[0]
     xs = x.copy()
     Ps = P.copy()
-    xp, Pp, C = x_pred[1:], P_pred[1:], cross[1:]
-    if after is not None:
-        xs_n, Ps_n, xp_n, Pp_n, C_n = after
-        xp, Pp, C = (np.concatenate([a, b[None]]) for a, b in ((xp, xp_n), (Pp, Pp_n), (C, C_n)))
-    try:
-        B = np.swapaxes(np.linalg.solve(Pp, np.swapaxes(C, -1, -2)), -1, -2)
-    except np.linalg.LinAlgError:
-        raise NumericalError("smoother: a predicted covariance is singular") from None
-    Bt = np.swapaxes(B, -1, -2)
-    last = K - 1 if after is not None else K - 2
-    x_next, P_next = (xs_n, Ps_n) if after is not None else (xs[K - 1], Ps[K - 1])
+    xp, Pp = x_pred[1:], P_pred[1:]
+    B = _gains(Pp, cross[1:])
     heading = [int(i) for i in angle]
-    for k in range(last, -1, -1):
-        d = x_next - xp[k]
-        for i in heading:  # wrap() of one number: the same floating-point operations
-            a = float(d[i])
-            d[i] = a - TWO_PI * math.floor((a + math.pi) * INV_TWO_PI)
-        Bk = B[k]
-        xs[k] = x[k] + Bk @ d
-        Pk = P[k] + Bk @ (P_next - Pp[k]) @ Bt[k]
-        Ps[k] = 0.5 * (Pk + Pk.T)
+    if after is None:
+        x_next, P_next = xs[K - 1], Ps[K - 1]
+    else:  # the last event's step, with the next window's first event
+        xs_n, Ps_n, xp_n, Pp_n, C_n = after
+        B_n = _gains(Pp_n[None], C_n[None])[0]
+        xs[K - 1], Ps[K - 1] = _step(x[K - 1], P[K - 1], B_n, xp_n, Pp_n, xs_n, Ps_n, heading)
+        x_next, P_next = xs[K - 1], Ps[K - 1]
+    for k in range(K - 2, -1, -1):
+        xs[k], Ps[k] = _step(x[k], P[k], B[k], xp[k], Pp[k], x_next, P_next, heading)
         x_next, P_next = xs[k], Ps[k]
     if angle.size:
         xs[:, angle] = wrap(xs[:, angle])
