@@ -470,16 +470,21 @@ def trajectory_from(
     last = np.r_[np.diff(t) > 1e-6, True]
     X, V, t = X[last], res.state_variances(smoothed)[last], t[last]
     c = m.to_common(X)
+
+    def col(a: np.ndarray, j: int) -> np.ndarray:
+        # a column of its own: a view would keep the whole (epochs, n) table alive
+        return np.ascontiguousarray(a[:, j])
+
     ix, iy = m.state_names.index("x"), m.state_names.index("y")
     if "vx" in m.state_names:
         vx, vy = X[:, m.state_names.index("vx")], X[:, m.state_names.index("vy")]
         spd, hdg = np.hypot(vx, vy), np.arctan2(vy, vx)
     else:
-        spd, hdg = c[:, 3], c[:, 2]
+        spd, hdg = col(c, 3), c[:, 2]
     tr = Trajectory(
         t=t,
-        e=X[:, ix],
-        n=X[:, iy],
+        e=col(X, ix),
+        n=col(X, iy),
         frame=frame,
         sigma_e=np.sqrt(V[:, ix]),
         sigma_n=np.sqrt(V[:, iy]),
@@ -493,7 +498,7 @@ def trajectory_from(
         for j, nm in enumerate(names):
             tr.attrs[f"prob_{nm}"] = probs[last, j]
     if "omega" in m.state_names:
-        tr.attrs["yaw_rate"] = c[:, 5]
+        tr.attrs["yaw_rate"] = col(c, 5)
     return tr
 
 
@@ -588,6 +593,7 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun
         streams = scaled_streams(streams, GNSS_STREAM, tuning.gnss_factor)
         filter_cfg = scaled_process_noise(cfg, m, tuning.process_factor)
     seq = MeasurementSequence.from_streams(streams)
+    del streams  # the sequence holds its own (padded) copies of the events
     smoothing = cfg.smooth
     windowed = len(seq) > cfg.filter_window and cfg.filter in GAUSSIAN_FILTERS
     if windowed:
@@ -598,6 +604,7 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun
     else:
         res = make_filter(filter_cfg, m).run(seq, x0, P0, t0)
     consistency = nis_consistency(res, seq.models)
+    del seq  # the result holds what the rest of the run reads (times, kinds, states)
     notes = []
     if before_start:
         notes.append(
