@@ -128,7 +128,7 @@ def test_kalman_move_localises_the_calibration_states():
     from tmmkit.motion.calibrated import Calibrated, odometer_speed
 
     m = Calibrated(model("ctra"), scale=True)
-    pf = ParticleFilter(m, np.eye(m.dim), 500, seed=0)
+    pf = ParticleFilter(m, np.eye(m.dim), 500, seed=0, rao_blackwell=False)  # sampled states
     rng = np.random.default_rng(3)
     X = np.array([0.0, 0.0, 0.3, 10.0, 0.0, 0.05, 1.0]) + rng.standard_normal((500, 7)) * [
         1.0, 1.0, 0.05, 0.5, 0.2, 0.02, 0.03]

@@ -24,6 +24,12 @@ every mean and difference of them is circular.
   of the cloud (a^2 + h^2 = 1); the kernel keeps the copies of the almost static states (the
   odometer scale and yaw-rate bias of :mod:`tmmkit.motion.calibrated`, random walks of 1e-5
   /sqrt(s)) from collapsing onto a few values.
+- **Calibration states** (a :class:`tmmkit.motion.calibrated.Calibrated` model, the default
+  ``rao_blackwell=True``): not sampled but Rao-Blackwellised, a Gaussian per particle updated by
+  a scalar Kalman step at each reading of it (:mod:`tmmkit.filters.rao_blackwell`); a reading of
+  one weights (Gaussian likelihood) or moves (ensemble Kalman move) the particles by its
+  marginal given the path, N(h(x_i), R + a_i^2 V_i). ``rao_blackwell=False`` samples them as
+  state components (the kernel then keeps them from collapsing, the move is localised).
 - **Smoother**: the forward pass keeps C_k = cov(x_k-1|k-1, x_k|k-1) from the particle pairs
   (x_k-1^i, x_k^i) of each step (by statistical linear regression, :func:`regression_moments`), so :func:`tmmkit.filters.smooth` runs the Gaussian (RTS)
   smoother on the particle moments (Särkkä 2013, ch. 9: the general Gaussian smoother with its
@@ -49,10 +55,12 @@ from tmmkit.filters.kernels import (
     weighted_cross_into,
     weighted_moments_into,
 )
+from tmmkit.filters.rao_blackwell import RaoBlackwellCalibration
 from tmmkit.filters.result import SKIPPED_NAN, UPDATED, FilterResult, allocate
 from tmmkit.filters.sqrt import as_c, sqrt_factor
 from tmmkit.motion.angles import wrap
 from tmmkit.motion.base import MotionModel
+from tmmkit.motion.calibrated import Calibrated
 from tmmkit.motion.measurement import MeasurementModel
 from tmmkit.robust.norms import Norm
 
@@ -148,7 +156,8 @@ def regression_moments(D1, D2, w, P_prev, P_pair):
 
 class ParticleFilter:
     """SIR particle filter: systematic resampling at ESS < threshold N, regularised copies, a
-    robust likelihood for ``robust_kinds`` (module docstring)."""
+    robust likelihood for ``robust_kinds``, Rao-Blackwellised calibration states (module
+    docstring)."""
 
     def __init__(
         self,
@@ -159,6 +168,7 @@ class ParticleFilter:
         seed: int | None = 0,
         likelihood: Norm | None = None,
         regularise: bool = True,
+        rao_blackwell: bool = True,
     ):
         if not isinstance(model, MotionModel):
             raise InputError(f"model: a MotionModel is needed, got {model!r}")
@@ -180,7 +190,14 @@ class ParticleFilter:
         """Measurement kinds that take ``likelihood`` (None: all); the others are Gaussian."""
         self.kalman_kinds: tuple[str, ...] = ()
         """Measurement kinds assimilated by the ensemble Kalman move instead of weights."""
-        self.h = kernel_bandwidth(self.N, self.n) if regularise else 0.0
+        self.rb = (
+            RaoBlackwellCalibration(model)
+            if rao_blackwell and isinstance(model, Calibrated)
+            else None
+        )
+        """The Rao-Blackwellised calibration states (None: sampled, or none)."""
+        sampled = self.n - (self.rb.cols.size if self.rb is not None else 0)
+        self.h = kernel_bandwidth(self.N, sampled) if regularise else 0.0
         self.static = np.array(
             [model.state_names.index(e) for e in getattr(model, "extra", ())], dtype=int
         )
@@ -200,9 +217,10 @@ class ParticleFilter:
             self._bound[id(mm)] = MeasurementModel(mm.kind, self.model, mm.lever_arm, mm.name)
         return self._bound[id(mm)]
 
-    def _propagate(self, X, mean, dt, k, repairs, rng, noise=None):
-        """f(X, dt) + N(0, Q) draws, headings wrapped (``noise``: two work arrays of X's shape)."""
-        St = np.ascontiguousarray(sqrt_factor(self.Q(mean, dt), "eigen", k, repairs).T)
+    def _propagate(self, X, Q, dt, k, repairs, rng, noise=None):
+        """f(X, dt) + N(0, Q) draws, headings wrapped (``noise``: two work arrays of X's shape);
+        the Rao-Blackwellised states take Q in their variances instead."""
+        St = np.ascontiguousarray(sqrt_factor(Q, "eigen", k, repairs).T)
         out = self.model.f(X, dt)
         if noise is None:
             noise = (np.empty(X.shape), np.empty(X.shape))
@@ -211,7 +229,34 @@ class ParticleFilter:
         out += np.matmul(E, St, out=ES)
         if self.angle.size:
             out[:, self.angle] = wrap(out[:, self.angle])
+        if self.rb is not None:
+            out[:, self.rb.cols] = X[:, self.rb.cols]
+            self.rb.predict(Q)
         return out
+
+    def predicted_calibration(self, Pp: np.ndarray, Q: np.ndarray) -> np.ndarray:
+        """The predicted covariance ``Pp`` of the particles' pairs with the Rao-Blackwellised
+        states' process noise (they are not jittered, so the pairs do not carry it)."""
+        if self.rb is not None:
+            c = self.rb.cols
+            Pp[c, c] += Q[c, c]
+        return Pp
+
+    def moments(self, X, w, sc=None, work=None):
+        """The filter's mean and covariance: :func:`weighted_moments` of the particles, with
+        the within-particle variances of the Rao-Blackwellised states."""
+        mean, P = weighted_moments(X, w, self.angle, sc, work)
+        return (mean, P) if self.rb is None else (mean, self.rb.add_within(P, w))
+
+    def reading_noise(self, mm: MeasurementModel, X, Z, xp, R):
+        """(j, a, S_i) of a reading of the Rao-Blackwellised state j: slopes a (N,), the
+        particles' predictive variances S_i = R + a_i^2 V_i (N,); (None, None, None) if ``mm``
+        reads none."""
+        j = self.rb.read_by(mm, xp) if self.rb is not None else None
+        if j is None:
+            return None, None, None
+        a = self.rb.slope(mm, X, j, Z)
+        return j, a, self.rb.predictive_variance(a, j, float(R[0, 0]))
 
     def robust_norm(self, mm: MeasurementModel) -> Norm | None:
         """The norm of ``mm``'s likelihood (None: Gaussian)."""
@@ -238,15 +283,25 @@ class ParticleFilter:
     def kalman_move(self, X, Z, w, xp, zbar, Sz, z, R, mm, rng):
         """The particles moved by the ensemble Kalman analysis of z (weights unchanged):
         X_i + K (z + v_i - Z_i), K = C_xz (S_zz + R)^-1 from the weighted cloud, v_i ~ N(0, R)
-        centred on their weighted mean (module docstring)."""
+        centred on their weighted mean (module docstring). A reading of a Rao-Blackwellised
+        state moves by its marginal (v_i ~ N(0, S_i), R -> the weighted mean of S_i) and then
+        updates each particle's Gaussian given its moved state."""
         Dx = deviations(X, xp, self.angle)
         zang = mm.angle_index
         Dz = deviations(Z, zbar, zang)
+        j, _a, Si = self.reading_noise(mm, X, Z, xp, R)
+        r0 = float(R[0, 0])
+        if j is None:
+            V = rng.standard_normal(Z.shape) @ np.linalg.cholesky(R).T
+        else:
+            R = np.array([[w @ Si]])
+            V = (rng.standard_normal(Z.shape[0]) * np.sqrt(Si))[:, None]
         K = np.linalg.solve(Sz + R, weighted_cross(Dx, Dz, w).T).T
-        if self.static.size:  # localisation: a static state moves only by what reads it
+        if self.rb is not None:  # closed form, not moved
+            K[self.rb.cols] = 0.0
+        elif self.static.size:  # localisation: a static state moves only by what reads it
             unread = self.static[~np.any(mm.jacobian(xp)[:, self.static] != 0.0, axis=0)]
             K[unread] = 0.0
-        V = rng.standard_normal(Z.shape) @ np.linalg.cholesky(R).T
         V -= w @ V
         E = z + V - Z
         if zang.size:
@@ -254,18 +309,30 @@ class ParticleFilter:
         out = X + E @ K.T
         if self.angle.size:
             out[:, self.angle] = wrap(out[:, self.angle])
+        if j is not None:
+            Zn = mm.h(out)
+            an = self.rb.slope(mm, out, j, Zn)
+            self.rb.update(j, an, z[0] - Zn[:, 0], r0, out)
         return out
 
     def regularised(self, X, mean, P, rng, k, repairs):
-        """Resampled copies X spread by the shrunk Gaussian kernel of the module docstring."""
+        """Resampled copies X spread by the shrunk Gaussian kernel of the module docstring (the
+        Rao-Blackwellised states' means by the covariance of the means, P less the copies'
+        within-particle variances)."""
         if self.h == 0.0:
             return X
+        if self.rb is not None:  # the kernel spreads the Gaussians' means by their own spread
+            P = P.copy()
+            c = self.rb.cols
+            P[c, c] = np.maximum(P[c, c] - self.rb.state_variances().mean(axis=0), 0.0)
         L = sqrt_factor(P, "eigen", k, repairs)
         a = np.sqrt(1.0 - self.h**2)
         out = mean + a * deviations(X, mean, self.angle)
         out += self.h * (rng.standard_normal(X.shape) @ L.T)
         if self.angle.size:
             out[:, self.angle] = wrap(out[:, self.angle])
+        if self.rb is not None:  # the Gaussians' means spread with the copies (Liu & West)
+            self.rb.read_means(out)
         return out
 
     def run(
@@ -280,6 +347,8 @@ class ParticleFilter:
         X = x0 + rng.standard_normal((self.N, self.n)) @ S0.T
         if self.angle.size:
             X[:, self.angle] = wrap(X[:, self.angle])
+        if self.rb is not None:
+            self.rb.start(X, x0, P0)
         logw = np.full(self.N, -np.log(self.N))
         w = np.exp(logw)
         models = [self.bind(mm) for mm in seq.models]
@@ -299,12 +368,14 @@ class ParticleFilter:
             t_prev = seq.t[k]
             if dt > 0.0:
                 D1 = deviations(X, mean, self.angle)
-                X = self._propagate(X, mean, dt, k, repairs, rng, noise)
+                Qk = self.Q(mean, dt)
+                X = self._propagate(X, Qk, dt, k, repairs, rng, noise)
                 sc = sincos(X, self.angle)
                 xp, Pp = weighted_moments(X, w, self.angle, sc, work)
                 out["cross"][k], Pp = regression_moments(
                     D1, deviations(X, xp, self.angle), w, P, Pp
                 )
+                Pp = self.predicted_calibration(Pp, Qk)
             else:  # no motion: the prediction is the last state
                 xp, Pp = mean, P
                 out["cross"][k] = P
@@ -318,25 +389,32 @@ class ParticleFilter:
                 Z = as_c(mm.h(X))
                 zbar, Sz = weighted_moments(Z, w, mm.angle_index)
                 moved = mm.kind in self.kalman_kinds
+                jc, a, Si = self.reading_noise(mm, X, Z, xp, R)
                 if moved:
                     X = self.kalman_move(X, Z, w, xp, zbar, Sz, z, R, mm, rng)
                     sc = sincos(X, self.angle)
+                elif jc is not None:  # the marginal likelihood given the path, then its Kalman step
+                    r = z[0] - Z[:, 0]
+                    logw -= 0.5 * (r**2 / Si + np.log(Si))
+                    self.rb.update(jc, a, r, float(R[0, 0]), X)
                 else:
                     key = (j, R.tobytes())
                     if key not in Rinv:
                         Rinv[key] = np.linalg.inv(R)
                     logw -= self.neg_log_likelihood(mm, Z, z, Rinv[key], q)
-                record_update(out, k, mm, z, zbar, Sz + R)
+                record_update(out, k, mm, z, zbar, Sz + (R if jc is None else w @ Si))
                 if not moved and not normalise_log_weights(logw, w):
                     raise NumericalError(f"epoch {k}: all particle weights vanished")
             else:
                 out["status"][k] = SKIPPED_NAN
-            mean, P = weighted_moments(X, w, self.angle, sc, work)
+            mean, P = self.moments(X, w, sc, work)
             out["x"][k] = mean
             out["P"][k] = P
             ess[k] = 1.0 / (w @ w)
             if ess[k] < self.threshold * self.N:
                 idx = systematic_resample(w, rng)
+                if self.rb is not None:
+                    self.rb.take(idx)
                 X = self.regularised(X[idx], mean, P, rng, k, repairs)
                 sc = sincos(X, self.angle)
                 w.fill(1.0 / self.N)

@@ -21,6 +21,9 @@ scale mixture of normals: Roth, Özkan & Gustafsson 2013), so an NLOS fix does n
 proposals away from where the robust weights want them. Resampling (systematic, ESS < threshold
 N) copies the particles with their covariances and regularises them as the particle filter does;
 the smoother is the particle filter's (the cross-covariances of the predictive pairs).
+The calibration states of a :class:`tmmkit.motion.calibrated.Calibrated` model are
+Rao-Blackwellised as in the particle filter (``rao_blackwell=True``): the readings of them go
+through the particle filter's move, the proposals leave them at each particle's Gaussian mean.
 Batched Cholesky failures fall back to the eigen square root for the whole batch and are
 recorded.
 """
@@ -89,8 +92,11 @@ class UnscentedParticleFilter(ParticleFilter):
         carry_covariance: bool = False,
         likelihood: Norm | None = None,
         regularise: bool = True,
+        rao_blackwell: bool = True,
     ):
-        super().__init__(model, Q, n_particles, resample_threshold, seed, likelihood, regularise)
+        super().__init__(
+            model, Q, n_particles, resample_threshold, seed, likelihood, regularise, rao_blackwell
+        )
         self.w = sigma_weights(self.n, alpha, beta, kappa)
         self.carry_covariance = carry_covariance
 
@@ -159,6 +165,8 @@ class UnscentedParticleFilter(ParticleFilter):
         S0 = sqrt_factor(P0, "eigen", -1, repairs)
         X = x0 + rng.standard_normal((N, n)) @ S0.T
         P = np.broadcast_to(P0, (N, n, n)).copy()
+        if self.rb is not None:
+            self.rb.start(X, x0, P0)
         logw = np.full(N, -np.log(N))
         w = np.exp(logw)
         models = [self.bind(mm) for mm in seq.models]
@@ -175,24 +183,29 @@ class UnscentedParticleFilter(ParticleFilter):
             mm = models[seq.kind[k]] if seq.valid[k] else None
             m = mm.dim if mm is not None else 0
             z, R = seq.z[k, :m], seq.R[k, :m, :m]
-            if mm is not None and mm.kind in self.kalman_kinds:
+            if mm is not None and (
+                mm.kind in self.kalman_kinds
+                or (self.rb is not None and self.rb.read_by(mm, mean) is not None)
+            ):
                 # the trusted odometer: the particle filter's step and ensemble Kalman move
                 D1 = deviations(X, mean, self.angle)
                 if dt > 0.0:
-                    X = self._propagate(X, mean, dt, k, repairs, rng)
+                    X = self._propagate(X, Q, dt, k, repairs, rng)
                     P = P + Q
-                xp, Pp = weighted_moments(X, w, self.angle)
+                xp, Pp = weighted_moments(X, w, self.angle) if dt > 0.0 else self.moments(X, w)
                 if dt > 0.0:
                     out["cross"][k], Pp = regression_moments(
                         D1, deviations(X, xp, self.angle), w, Pm, Pp
                     )
+                    Pp = self.predicted_calibration(Pp, Q)
                 else:
                     out["cross"][k] = Pm
                 out["x_pred"][k], out["P_pred"][k] = xp, Pp
                 Z = mm.h(X)
                 zbar, Sz = weighted_moments(Z, w, mm.angle_index)
+                jc, _a, Si = self.reading_noise(mm, X, Z, xp, R)
                 X = self.kalman_move(X, Z, w, xp, zbar, Sz, z, R, mm, rng)
-                record_update(out, k, mm, z, zbar, Sz + R)
+                record_update(out, k, mm, z, zbar, Sz + (R if jc is None else w @ Si))
             else:
                 if dt > 0.0 or self.carry_covariance:
                     xq, Pq = self._ukf_step(
@@ -204,13 +217,17 @@ class UnscentedParticleFilter(ParticleFilter):
                     xq, Pq, Xn = X, P, X.copy()
                 if self.angle.size:
                     Xn[:, self.angle] = wrap(Xn[:, self.angle])
+                if self.rb is not None:  # at the particles' Gaussian means, not proposed
+                    Xn[:, self.rb.cols] = X[:, self.rb.cols]
+                    if dt > 0.0:
+                        self.rb.predict(Q)
                 dq = Xn - xq
                 fx = self.model.f(X, dt) if dt > 0 else X
                 dp = Xn - fx
                 if self.angle.size:
                     dq[:, self.angle] = wrap(dq[:, self.angle])
                     dp[:, self.angle] = wrap(dp[:, self.angle])
-                xp, Pp = weighted_moments(fx, w, self.angle)
+                xp, Pp = weighted_moments(fx, w, self.angle) if dt > 0.0 else self.moments(fx, w)
                 if dt > 0.0:
                     out["cross"][k], Pp = regression_moments(
                         deviations(X, mean, self.angle), deviations(fx, xp, self.angle), w, Pm, Pp
@@ -241,12 +258,14 @@ class UnscentedParticleFilter(ParticleFilter):
                 else:
                     out["status"][k] = SKIPPED_NAN
                 X, P = Xn, Pq
-            mean, Pm = weighted_moments(X, w, self.angle)
+            mean, Pm = self.moments(X, w)
             out["x"][k] = mean
             out["P"][k] = Pm
             ess[k] = 1.0 / np.sum(w * w)
             if ess[k] < self.threshold * N:
                 idx = systematic_resample(w, rng)
+                if self.rb is not None:
+                    self.rb.take(idx)
                 X, P = self.regularised(X[idx], mean, Pm, rng, k, repairs), P[idx]
                 w = np.full(N, 1.0 / N)
                 logw = np.full(N, -np.log(N))

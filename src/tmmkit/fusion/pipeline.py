@@ -235,7 +235,7 @@ def output_model(cfg: FusionConfig) -> motion.MotionModel:
 def calibration_states(cfg: FusionConfig, m: motion.MotionModel, odo) -> tuple[bool, bool]:
     """(odometer scale, yaw-rate bias) as filter states: as ``cfg.self_calibration`` asks, for
     what the odometer measures and the model can carry, in the Gaussian and particle filters
-    (the particle filters on request only, not under ``auto``).
+    (the particle filters Rao-Blackwellise them: :mod:`tmmkit.filters.rao_blackwell`).
 
     ``auto``: the scale whenever the speed is used; the bias only when the run does not
     estimate it by dead reckoning first (``calibrate = false``): the drive's shape fixes a
@@ -245,10 +245,6 @@ def calibration_states(cfg: FusionConfig, m: motion.MotionModel, odo) -> tuple[b
     if odo is None or cfg.self_calibration == "none" or cfg.filter not in SELF_CALIBRATING:
         return False, False
     auto = cfg.self_calibration == "auto"
-    if auto and cfg.filter in PARTICLE_FILTERS:
-        # measured on Berlin (docs/filters.md): with the scale state the PF's filtered RMSE
-        # spreads 12.8-22.2 m over seeds, without it 10.9-15.1 m; on request only
-        return False, False
     scale = cfg.use_speed and (auto or "scale" in cfg.self_calibration)
     bias = (
         cfg.use_yaw_rate
