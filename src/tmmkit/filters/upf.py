@@ -98,6 +98,10 @@ class UnscentedParticleFilter(ParticleFilter):
             model, Q, n_particles, resample_threshold, seed, likelihood, regularise, rao_blackwell
         )
         self.w = sigma_weights(self.n, alpha, beta, kappa)
+        self.sampled = np.setdiff1d(
+            np.arange(self.n), self.rb.cols if self.rb is not None else []
+        ).astype(int)
+        """The sampled (not Rao-Blackwellised) states: the proposal's and the prior's."""
         self.carry_covariance = carry_covariance
 
     def _ukf_step(self, X, P, Q, dt, mm, z, R, k, repairs):
@@ -125,7 +129,13 @@ class UnscentedParticleFilter(ParticleFilter):
             xm, Pp = X.copy(), P.copy()  # no motion: only reached with carried covariances
         if mm is None:
             return xm, Pp
-        S = _batched_sqrt(Pp, k, repairs)
+        if P is None and dt > 0.0:  # every particle's Pp is Q: one square root, of the sampled block
+            b = self.sampled
+            S = np.zeros(Q.shape)
+            S[np.ix_(b, b)] = sqrt_factor(Q[np.ix_(b, b)], "eigen", k, repairs)
+            S = np.broadcast_to(S, Pp.shape)
+        else:
+            S = _batched_sqrt(Pp, k, repairs)
         St = w.eta * np.swapaxes(S, -1, -2)
         sig = np.concatenate([xm[:, None, :], xm[:, None, :] + St, xm[:, None, :] - St], axis=1)
         Z = mm.h(sig)
@@ -207,12 +217,19 @@ class UnscentedParticleFilter(ParticleFilter):
                 X = self.kalman_move(X, Z, w, xp, zbar, Sz, z, R, mm, rng)
                 record_update(out, k, mm, z, zbar, Sz + (R if jc is None else w @ Si))
             else:
+                Qs = Q  # the proposal's and the prior's noise: of the sampled states only
+                if self.rb is not None:
+                    Qs = Q.copy()
+                    Qs[self.rb.cols, :] = 0.0
+                    Qs[:, self.rb.cols] = 0.0
                 if dt > 0.0 or self.carry_covariance:
                     xq, Pq = self._ukf_step(
-                        X, P if self.carry_covariance else None, Q, dt, mm, z, R, k, repairs
+                        X, P if self.carry_covariance else None, Qs, dt, mm, z, R, k, repairs
                     )
-                    Sq = _batched_sqrt(Pq, k, repairs)
-                    Xn = xq + np.einsum("nij,nj->ni", Sq, rng.standard_normal((N, n)))
+                    b = self.sampled
+                    Sq = _batched_sqrt(Pq[:, b][:, :, b], k, repairs)
+                    Xn = xq.copy()
+                    Xn[:, b] += np.einsum("nij,nj->ni", Sq, rng.standard_normal((N, b.size)))
                 else:  # a point particle and no motion: the proposal is the particle itself
                     xq, Pq, Xn = X, P, X.copy()
                 if self.angle.size:
@@ -243,8 +260,11 @@ class UnscentedParticleFilter(ParticleFilter):
                         Rinv[key] = np.linalg.inv(R)
                     loglik = -self.neg_log_likelihood(mm, Z, z, Rinv[key])
                     if dt > 0:
-                        logprior = _log_gauss(dp, Q + 1e-12 * np.eye(n) * np.trace(Q) / n)
-                        logq = _log_gauss(dq, Pq + 1e-12 * np.eye(n) * np.trace(Q) / n)
+                        b = self.sampled
+                        Qb = Qs[np.ix_(b, b)]
+                        reg = 1e-12 * np.eye(b.size) * np.trace(Qb) / b.size
+                        logprior = _log_gauss(dp[:, b], Qb + reg)
+                        logq = _log_gauss(dq[:, b], Pq[:, b][:, :, b] + reg)
                     else:
                         logprior = logq = 0.0
                     logw = logw + loglik + logprior - logq
