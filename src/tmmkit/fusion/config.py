@@ -141,7 +141,7 @@ class FusionConfig(BaseModel):
         "auto",
         description="Calibration states of the Gaussian and particle filters: 'auto' the "
         "odometer scale when the speed is used and the yaw-rate bias when a yaw rate is used "
-        "(the particle filters: Rao-Blackwellised, docs/filters.md); 'none' neither.",
+        "(the PF Rao-Blackwellised, the UPF neither, docs/filters.md); 'none' neither.",
     )
     scale_prior_sigma: float = Field(
         0.05, gt=0, description="Prior sigma of the odometer scale state [-] (1.0 +- this)."
