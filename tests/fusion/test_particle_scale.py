@@ -1,0 +1,48 @@
+"""Issue 10 item 10, the guarantee grid's worst cell for the particle filter: a 0.3 m receiver
+(fixes correlated over 5 s), a wheel speed 3 % high, a yaw rate (the quick grid's drive of that
+cell, benchmarks/fusion_guarantee.py, seed 1002). With the defaults the PF carries the
+Rao-Blackwellised scale: it converges from 1.0 to the truth, is reported with its sigma like
+the UKF's, and the filtered track is within 1.2 x the UKF's (3.35 m against 0.30 m without the
+scale state; docs/filters.md)."""
+
+from __future__ import annotations
+
+import warnings
+
+import pytest
+
+from tmmkit.fusion.config import make_config
+from tmmkit.fusion.pipeline import run_fusion
+from tmmkit.simulate.drive import DriveSpec, simulate_drive
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    spec = DriveSpec(duration=30.0, gnss_rate=10.0, odometer_rate=100.0, gnss_white=0.2,
+                     gnss_correlated=0.2, gnss_tau=5.0, bursts_per_min=0.0,
+                     speed_scale_error=0.03, yaw_rate=True, seed=1002)
+    paths = simulate_drive(spec).write(tmp_path_factory.mktemp("drive"))
+    out = {}
+    for f in ("ukf", "pf"):
+        cfg = make_config(gnss=paths["gnss"], odometer=paths["odometer"],
+                          reference=paths["reference"], filter=f, batch=False)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            out[f] = run_fusion(cfg)
+    return out
+
+
+def test_pf_scale_converges_and_is_reported(runs):
+    sc, ref = runs["pf"].info["self_calibration"], runs["ukf"].info["self_calibration"]
+    assert runs["pf"].info["model"].endswith("+k_odo")
+    # the odometer reads 3 % high: true speed = reading / 1.03; the PF's sigma (a mixture of the
+    # particles' Gaussians) of the UKF's order
+    assert abs(sc["odometer_scale"] - 1 / 1.03) < max(3 * sc["odometer_scale_std"], 0.003), sc
+    assert 1 / 3 < sc["odometer_scale_std"] / ref["odometer_scale_std"] < 3, (sc, ref)
+
+
+def test_pf_within_the_guarantee_of_the_ukf(runs):
+    pf = runs["pf"].evaluation.metrics["filtered"]["delta2d_rmse"]
+    ukf = runs["ukf"].evaluation.metrics["filtered"]["delta2d_rmse"]
+    assert pf <= 1.2 * ukf, (pf, ukf)
+    assert pf < runs["pf"].evaluation.metrics["gnss"]["delta2d_rmse"]
