@@ -70,7 +70,8 @@ UNCALIBRATED_UNDER_AUTO = ("upf",)
 """Filters that carry no calibration states under ``self_calibration = "auto"`` (on request
 only): the UPF with the Rao-Blackwellised scale gave 23.3 / 11.1 / 11.3 m filtered on Berlin
 (seeds 0-2; seed 0 with 2000 particles 19.2 m), its scale settling at 0.955 +- 0.0005 after
-0.81 at 30 s, against 13.8 / 12.8 / 11.3 m without it (docs/filters.md)."""
+0.81 at 30 s, against 12.5 / 11.1 / 13.4 m without it; in the simulated guarantee grid it meets
+the 1.2 x UKF target in 16 of 16 cells with the scale, 12 without (docs/filters.md)."""
 SIGMA_ZUPT = 0.01
 """Sigma of the zero-velocity pseudo-measurement at stops [m/s]."""
 SIGMA_ZARU = 0.002
