@@ -23,7 +23,8 @@ every mean and difference of them is circular.
   ^(1 / (n + 4)) (Musso, Oudjane & Le Gland 2001). The shrinkage keeps the mean and covariance
   of the cloud (a^2 + h^2 = 1); the kernel keeps the copies of the almost static states (the
   odometer scale and yaw-rate bias of :mod:`tmmkit.motion.calibrated`, random walks of 1e-5
-  /sqrt(s)) from collapsing onto a few values.
+  /sqrt(s); sampled, or the means of their Rao-Blackwellised Gaussians) from collapsing onto a
+  few values.
 - **Calibration states** (a :class:`tmmkit.motion.calibrated.Calibrated` model, the default
   ``rao_blackwell=True``): not sampled but Rao-Blackwellised, a Gaussian per particle updated by
   a scalar Kalman step at each reading of it (:mod:`tmmkit.filters.rao_blackwell`); a reading of
