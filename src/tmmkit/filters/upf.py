@@ -21,6 +21,9 @@ scale mixture of normals: Roth, Özkan & Gustafsson 2013), so an NLOS fix does n
 proposals away from where the robust weights want them. Resampling (systematic, ESS < threshold
 N) copies the particles with their covariances and regularises them as the particle filter does;
 the smoother is the particle filter's (the cross-covariances of the predictive pairs).
+The calibration states of a :class:`tmmkit.motion.calibrated.Calibrated` model are
+Rao-Blackwellised as in the particle filter (``rao_blackwell=True``): the readings of them go
+through the particle filter's move, the proposals leave them at each particle's Gaussian mean.
 Batched Cholesky failures fall back to the eigen square root for the whole batch and are
 recorded.
 """
@@ -89,9 +92,16 @@ class UnscentedParticleFilter(ParticleFilter):
         carry_covariance: bool = False,
         likelihood: Norm | None = None,
         regularise: bool = True,
+        rao_blackwell: bool = True,
     ):
-        super().__init__(model, Q, n_particles, resample_threshold, seed, likelihood, regularise)
+        super().__init__(
+            model, Q, n_particles, resample_threshold, seed, likelihood, regularise, rao_blackwell
+        )
         self.w = sigma_weights(self.n, alpha, beta, kappa)
+        self.sampled = np.setdiff1d(
+            np.arange(self.n), self.rb.cols if self.rb is not None else []
+        ).astype(int)
+        """The sampled (not Rao-Blackwellised) states: the proposal's and the prior's."""
         self.carry_covariance = carry_covariance
 
     def _ukf_step(self, X, P, Q, dt, mm, z, R, k, repairs):
@@ -119,7 +129,13 @@ class UnscentedParticleFilter(ParticleFilter):
             xm, Pp = X.copy(), P.copy()  # no motion: only reached with carried covariances
         if mm is None:
             return xm, Pp
-        S = _batched_sqrt(Pp, k, repairs)
+        if P is None and dt > 0.0:  # every particle's Pp is Q: one square root, of the sampled block
+            b = self.sampled
+            S = np.zeros(Q.shape)
+            S[np.ix_(b, b)] = sqrt_factor(Q[np.ix_(b, b)], "eigen", k, repairs)
+            S = np.broadcast_to(S, Pp.shape)
+        else:
+            S = _batched_sqrt(Pp, k, repairs)
         St = w.eta * np.swapaxes(S, -1, -2)
         sig = np.concatenate([xm[:, None, :], xm[:, None, :] + St, xm[:, None, :] - St], axis=1)
         Z = mm.h(sig)
@@ -159,6 +175,8 @@ class UnscentedParticleFilter(ParticleFilter):
         S0 = sqrt_factor(P0, "eigen", -1, repairs)
         X = x0 + rng.standard_normal((N, n)) @ S0.T
         P = np.broadcast_to(P0, (N, n, n)).copy()
+        if self.rb is not None:
+            self.rb.start(X, x0, P0)
         logw = np.full(N, -np.log(N))
         w = np.exp(logw)
         models = [self.bind(mm) for mm in seq.models]
@@ -175,42 +193,58 @@ class UnscentedParticleFilter(ParticleFilter):
             mm = models[seq.kind[k]] if seq.valid[k] else None
             m = mm.dim if mm is not None else 0
             z, R = seq.z[k, :m], seq.R[k, :m, :m]
-            if mm is not None and mm.kind in self.kalman_kinds:
+            if mm is not None and (
+                mm.kind in self.kalman_kinds
+                or (self.rb is not None and self.rb.read_by(mm, mean) is not None)
+            ):
                 # the trusted odometer: the particle filter's step and ensemble Kalman move
                 D1 = deviations(X, mean, self.angle)
                 if dt > 0.0:
-                    X = self._propagate(X, mean, dt, k, repairs, rng)
+                    X = self._propagate(X, Q, dt, k, repairs, rng)
                     P = P + Q
-                xp, Pp = weighted_moments(X, w, self.angle)
+                xp, Pp = weighted_moments(X, w, self.angle) if dt > 0.0 else self.moments(X, w)
                 if dt > 0.0:
                     out["cross"][k], Pp = regression_moments(
                         D1, deviations(X, xp, self.angle), w, Pm, Pp
                     )
+                    Pp = self.predicted_calibration(Pp, Q)
                 else:
                     out["cross"][k] = Pm
                 out["x_pred"][k], out["P_pred"][k] = xp, Pp
                 Z = mm.h(X)
                 zbar, Sz = weighted_moments(Z, w, mm.angle_index)
+                jc, _a, Si = self.reading_noise(mm, X, Z, xp, R)
                 X = self.kalman_move(X, Z, w, xp, zbar, Sz, z, R, mm, rng)
-                record_update(out, k, mm, z, zbar, Sz + R)
+                record_update(out, k, mm, z, zbar, Sz + (R if jc is None else w @ Si))
             else:
+                Qs = Q  # the proposal's and the prior's noise: of the sampled states only
+                if self.rb is not None:
+                    Qs = Q.copy()
+                    Qs[self.rb.cols, :] = 0.0
+                    Qs[:, self.rb.cols] = 0.0
                 if dt > 0.0 or self.carry_covariance:
                     xq, Pq = self._ukf_step(
-                        X, P if self.carry_covariance else None, Q, dt, mm, z, R, k, repairs
+                        X, P if self.carry_covariance else None, Qs, dt, mm, z, R, k, repairs
                     )
-                    Sq = _batched_sqrt(Pq, k, repairs)
-                    Xn = xq + np.einsum("nij,nj->ni", Sq, rng.standard_normal((N, n)))
+                    b = self.sampled
+                    Sq = _batched_sqrt(Pq[:, b][:, :, b], k, repairs)
+                    Xn = xq.copy()
+                    Xn[:, b] += np.einsum("nij,nj->ni", Sq, rng.standard_normal((N, b.size)))
                 else:  # a point particle and no motion: the proposal is the particle itself
                     xq, Pq, Xn = X, P, X.copy()
                 if self.angle.size:
                     Xn[:, self.angle] = wrap(Xn[:, self.angle])
+                if self.rb is not None:  # at the particles' Gaussian means, not proposed
+                    Xn[:, self.rb.cols] = X[:, self.rb.cols]
+                    if dt > 0.0:
+                        self.rb.predict(Q)
                 dq = Xn - xq
                 fx = self.model.f(X, dt) if dt > 0 else X
                 dp = Xn - fx
                 if self.angle.size:
                     dq[:, self.angle] = wrap(dq[:, self.angle])
                     dp[:, self.angle] = wrap(dp[:, self.angle])
-                xp, Pp = weighted_moments(fx, w, self.angle)
+                xp, Pp = weighted_moments(fx, w, self.angle) if dt > 0.0 else self.moments(fx, w)
                 if dt > 0.0:
                     out["cross"][k], Pp = regression_moments(
                         deviations(X, mean, self.angle), deviations(fx, xp, self.angle), w, Pm, Pp
@@ -226,8 +260,11 @@ class UnscentedParticleFilter(ParticleFilter):
                         Rinv[key] = np.linalg.inv(R)
                     loglik = -self.neg_log_likelihood(mm, Z, z, Rinv[key])
                     if dt > 0:
-                        logprior = _log_gauss(dp, Q + 1e-12 * np.eye(n) * np.trace(Q) / n)
-                        logq = _log_gauss(dq, Pq + 1e-12 * np.eye(n) * np.trace(Q) / n)
+                        b = self.sampled
+                        Qb = Qs[np.ix_(b, b)]
+                        reg = 1e-12 * np.eye(b.size) * np.trace(Qb) / b.size
+                        logprior = _log_gauss(dp[:, b], Qb + reg)
+                        logq = _log_gauss(dq[:, b], Pq[:, b][:, :, b] + reg)
                     else:
                         logprior = logq = 0.0
                     logw = logw + loglik + logprior - logq
@@ -241,12 +278,14 @@ class UnscentedParticleFilter(ParticleFilter):
                 else:
                     out["status"][k] = SKIPPED_NAN
                 X, P = Xn, Pq
-            mean, Pm = weighted_moments(X, w, self.angle)
+            mean, Pm = self.moments(X, w)
             out["x"][k] = mean
             out["P"][k] = Pm
             ess[k] = 1.0 / np.sum(w * w)
             if ess[k] < self.threshold * N:
                 idx = systematic_resample(w, rng)
+                if self.rb is not None:
+                    self.rb.take(idx)
                 X, P = self.regularised(X[idx], mean, Pm, rng, k, repairs), P[idx]
                 w = np.full(N, 1.0 / N)
                 logw = np.full(N, -np.log(N))
