@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 from strategies import FAST, NUMBER_TEXT, SLOW, Counter
 
 from tmmkit import data
+from tmmkit._jit import COMPILE_NOTE
 from tmmkit.cli.main import main
 from tmmkit.photo.tiepoints import TiePoints, write_tiepoints
 from tmmkit.robust import METHODS
@@ -68,7 +69,10 @@ def run_cli(name: str, args: list[str], outputs: list[Path] = ()) -> tuple[int, 
     assert code in (0, 2, 3), (args, code, text)
     assert "Traceback" not in text and "internal error" not in text, (args, text)
     if code != 0:
-        lines = [ln for ln in text.splitlines() if ln.strip() and not ln.startswith("warning:")]
+        # warnings, and the one-time note of a cold numba cache, may precede the error line
+        note = COMPILE_NOTE.split("{")[0]
+        lines = [ln for ln in text.splitlines()
+                 if ln.strip() and not ln.startswith(("warning:", note))]
         assert len(lines) == 1 and lines[0].startswith("error: "), (args, text)
         for p in outputs:
             assert p.exists() == before[p], f"{p} left behind by a failed run: {args}"
