@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from tmmkit.filters import EKF, MeasurementSequence, ParticleFilter, UnscentedParticleFilter
+from tmmkit.filters.rao_blackwell import RaoBlackwellCalibration
 from tmmkit.motion import model, position
 from tmmkit.motion.calibrated import BIAS, SCALE, Calibrated, gyro_yaw_rate, odometer_speed
 
@@ -120,3 +121,18 @@ def test_rao_blackwellised_scale_converges_like_the_ekf():
     assert abs(k_ekf - K_TRUE) < 0.003
     assert abs(k_pf - K_TRUE) < 0.003, (k_pf, s_pf, k_ekf, s_ekf)
     assert 1 / 3 < s_pf / s_ekf < 3.0, (s_pf, s_ekf)
+
+
+def test_a_reading_at_standstill_does_not_hide_the_scale_it_reads():
+    """z = v_s / k_odo has d z / d k_odo = 0 at v_s = 0: a first speed reading at a standstill
+    (a drive's usual start) must not decide that the odometer reads no calibration state."""
+    m = Calibrated(model("ctrv"), scale=True, yaw_rate_bias=True)
+    rb = RaoBlackwellCalibration(m)
+    speed, yaw, fix = odometer_speed(m), gyro_yaw_rate(m), position(m)
+    still = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+    moving = still.copy()
+    moving[3] = 10.0
+    assert rb.read_by(fix, still) is None and rb.read_by(fix, moving) is None
+    assert rb.read_by(yaw, still) == 1
+    rb.read_by(speed, still)  # a = 0 there: either answer is the same update
+    assert rb.read_by(speed, moving) == 0

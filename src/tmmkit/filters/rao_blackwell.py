@@ -65,7 +65,7 @@ class RaoBlackwellCalibration:
         self.cols = np.array([model.index(s) for s in self.names], dtype=int)
         self.theta = np.empty((0, len(self.names)))
         self.var = np.empty((0, len(self.names)))
-        self._reads: dict[int, int | None] = {}
+        self._reads: dict[int, tuple[MeasurementModel, int]] = {}
 
     def start(self, X: np.ndarray, x0: np.ndarray, P0: np.ndarray) -> None:
         """Every particle's Gaussian from the prior N(x0, P0) (its calibration block; P0's
@@ -113,17 +113,25 @@ class RaoBlackwellCalibration:
 
     def read_by(self, mm: MeasurementModel, x: np.ndarray) -> int | None:
         """The index j of the calibration state that ``mm`` reads (its Jacobian at ``x``),
-        None if it reads none; a measurement reading one must be scalar."""
+        None if it reads none; a measurement reading one must be scalar.
+
+        Only a found state is remembered (with ``mm`` itself, so that its id is not reused): a
+        zero derivative at one state is no proof that ``mm`` reads none (the odometer's
+        d z / d k_odo = -v_s / k_odo^2 vanishes at a standstill, where the Kalman step with
+        a_i = 0 and the plain likelihood are the same update)."""
         key = id(mm)
-        if key not in self._reads:
-            read = np.flatnonzero(np.any(mm.jacobian(x)[:, self.cols] != 0.0, axis=0))
-            if read.size and (mm.dim != 1 or read.size != 1):
-                raise InputError(
-                    f"{mm.name}: a Rao-Blackwellised calibration state is read by scalar "
-                    "measurements only, one state each"
-                )
-            self._reads[key] = int(read[0]) if read.size else None
-        return self._reads[key]
+        if key in self._reads:
+            return self._reads[key][1]
+        read = np.flatnonzero(np.any(mm.jacobian(x)[:, self.cols] != 0.0, axis=0))
+        if not read.size:
+            return None
+        if mm.dim != 1 or read.size != 1:
+            raise InputError(
+                f"{mm.name}: a Rao-Blackwellised calibration state is read by scalar "
+                "measurements only, one state each"
+            )
+        self._reads[key] = (mm, int(read[0]))
+        return self._reads[key][1]
 
     def slope(self, mm: MeasurementModel, X: np.ndarray, j: int, Z: np.ndarray) -> np.ndarray:
         """(N,) a_i = d z / d theta of the particles ``X`` (``Z`` = mm.h(X) at theta_i): one
