@@ -113,3 +113,32 @@ def test_ransac_reference_subset_refits_and_admissible_units():
     assert np.array_equal(r.inliers, on_b & ok)
     with pytest.raises(InputError, match="linear model"):
         ransac(A, y, hooks=ModelHooks(fit=lambda mask: np.zeros(2)))
+
+
+def test_excluded_rows_of_a_nonlinear_model_take_its_residual_at_the_final_estimate():
+    # y = a exp(b x) linearised at a rough start (1.5, 1.0): with weight 0, a row is left out
+    # and its residual is the model's y_i - a exp(b x_i) at the final estimate, as the fitted
+    # rows' are, not the start linearisation's y0_i - A0_i x (0.32 off here)
+    rng = np.random.default_rng(7)
+    x = np.sort(rng.uniform(0, 2, 60))
+    y = 2.0 * np.exp(0.8 * x) + rng.normal(0, 0.05, 60)
+    y[[10, 30]] += 2.0
+
+    def linearise(p):
+        e = np.exp(p[1] * x)
+        J = np.column_stack([e, p[0] * x * e])
+        return J, J @ p - (p[0] * e - y)
+
+    A0, y0 = linearise(np.array([1.5, 1.0]))
+    w = np.ones(60)
+    w[[30, 45]] = 0.0
+    hooks = ModelHooks(linearise=linearise, relinearise_every=5)
+    r = forward_search(A0, y0, weights=w, start=np.array([0, 20, 40, 50, 55]), hooks=hooks)
+    a, b = r.params
+    assert abs(a - 2.0) < 0.05 and abs(b - 0.8) < 0.03
+    assert r.excluded.tolist() == [i in (30, 45) for i in range(60)]
+    np.testing.assert_allclose(r.residuals[[30, 45]], y[[30, 45]] - a * np.exp(b * x[[30, 45]]),
+                               rtol=0, atol=1e-9)
+    fitted = np.flatnonzero(w > 0)
+    np.testing.assert_allclose(r.residuals[fitted], y[fitted] - a * np.exp(b * x[fitted]),
+                               rtol=0, atol=1e-3)

@@ -62,11 +62,21 @@ def _local_subset(start: Any, rows: np.ndarray, m: int, n: int) -> np.ndarray:
     return np.searchsorted(rows, s)
 
 
+def _final_residuals(A: np.ndarray, y: np.ndarray, x: np.ndarray, hooks: Any) -> np.ndarray:
+    """y - A x of every row at the final estimate x: of the model linearised at x when the
+    ``hooks`` linearise a nonlinear one (y_l - A_l x = -g(x), the misclosures at x, not the
+    start linearisation's prediction of them)."""
+    if hooks is not None and hooks.linearise is not None:
+        A, y = check_design(*hooks.linearise(x))
+    return y - A @ x
+
+
 def excludes_zero_weights(method: Callable[..., Any]) -> Callable[..., Any]:
     """Give a robust estimator ``method(A, y, *, weights=None, **options)`` the one meaning of a
     zero weight: the rows of weight 0 are removed, ``method`` fits the others, and the result is
     re-expressed over all rows (:meth:`~tmmkit.robust.result.RobustResult.on_rows`: residuals
-    y - A x of the excluded rows from the final fit).
+    y - A x of the excluded rows from the final fit; with ``hooks`` that linearise a nonlinear
+    model, of its linearisation at the final estimate, :func:`_final_residuals`).
 
     Options that refer to rows follow them: a ``start`` subset (indices or a mask of the m rows)
     is renumbered, and ``hooks`` (:class:`~tmmkit.robust.hooks.ModelHooks`) see only the rows
@@ -85,10 +95,11 @@ def excludes_zero_weights(method: Callable[..., Any]) -> Callable[..., Any]:
         start = options.get("start")
         if start is not None and not isinstance(start, str):
             options["start"] = _local_subset(start, rows, m, n)
-        if options.get("hooks") is not None:
-            options["hooks"] = options["hooks"].on_rows(rows, m)
+        hooks = options.get("hooks")
+        if hooks is not None:
+            options["hooks"] = hooks.on_rows(rows, m)
         res = method(A[rows], y[rows], weights=p[rows], **options)
-        return res.on_rows(rows, y - A @ res.params)
+        return res.on_rows(rows, _final_residuals(A, y, res.params, hooks))
 
     return fit_kept_rows
 
