@@ -90,3 +90,41 @@ def test_leverages_equal_the_dense_hat_matrix():
     h = BorderedBanded(sp.csr_matrix(N), q, g).leverages(sp.csr_matrix(J))
     np.testing.assert_allclose(h, np.einsum("ij,jk,ik->i", J, np.linalg.inv(N), J), atol=1e-12)
     assert h.sum() == pytest.approx(m, abs=1e-10)
+
+
+def test_selected_inverse_blocks_and_its_failures():
+    # the compiled block-tridiagonal inverse (fusion.graph, loop kernels): its diagonal and first
+    # off-diagonal blocks equal the dense inverse's, one epoch (K = 1) included; a singular or a
+    # non-finite Schur complement, first or last, gives ok False (the NumericalError of
+    # BorderedBanded.inverse_blocks), never blocks of NaN
+    from tmmkit.fusion.graph import _block_tridiagonal_inverse
+
+    rng = np.random.default_rng(1)
+    K, q = 5, 3
+    J = rng.normal(size=(40, K * q))
+    N = J.T @ J + np.eye(K * q)
+    for k in range(K):  # block tridiagonal: drop the blocks beyond the first off-diagonal
+        N[k * q:(k + 1) * q, (k + 2) * q:] = N[(k + 2) * q:, k * q:(k + 1) * q] = 0.0
+    D = np.array([N[k * q:(k + 1) * q, k * q:(k + 1) * q] for k in range(K)])
+    U = np.array([N[k * q:(k + 1) * q, (k + 1) * q:(k + 2) * q] for k in range(K - 1)])
+    Ni = np.linalg.inv(N)
+    diag, off, ok = _block_tridiagonal_inverse(D, U)
+    assert ok
+    for k in range(K):
+        np.testing.assert_allclose(diag[k], Ni[k * q:(k + 1) * q, k * q:(k + 1) * q],
+                                   rtol=0, atol=1e-14)
+    for k in range(K - 1):
+        np.testing.assert_allclose(off[k], Ni[k * q:(k + 1) * q, (k + 1) * q:(k + 2) * q],
+                                   rtol=0, atol=1e-14)
+    one, none, ok = _block_tridiagonal_inverse(D[:1].copy(), U[:0].copy())
+    assert ok and none.shape == (0, q, q)
+    np.testing.assert_allclose(one[0], np.linalg.inv(D[0]), rtol=0, atol=1e-14)
+    singular_first, singular_last, nan_mid, inf_last = D.copy(), D.copy(), D.copy(), D.copy()
+    singular_first[0] = 0.0
+    U_last = U.copy()
+    U_last[-1] = 0.0
+    singular_last[-1] = np.ones((q, q))
+    nan_mid[2, 1, 1] = np.nan
+    inf_last[-1, 0, 0] = np.inf
+    for Dk, Uk in ((singular_first, U), (singular_last, U_last), (nan_mid, U), (inf_last, U)):
+        assert not _block_tridiagonal_inverse(Dk, Uk)[2]
