@@ -110,9 +110,10 @@ def _read_lines(p: Path, header: bool | None, allow_empty: bool) -> Table:
         text = p.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError as e:
         raise InputError(f"{p}: not a text file ({e.reason} at byte {e.start})") from None
-    rows = [
-        (i + 1, r) for i, r in enumerate(csv.reader(text.splitlines())) if any(c.strip() for c in r)
-    ]
+    # lines end at \n (read_text made \r\n and \r one), not at str.splitlines' form feed,
+    # separators, NEL or U+2028/9: the line numbers of an editor and of :func:`_read_plain`
+    lines = text.split("\n")
+    rows = [(i + 1, r) for i, r in enumerate(csv.reader(lines)) if any(c.strip() for c in r)]
     if not rows:
         raise InputError(f"{p}: the file is empty")
     first = [c.strip() for c in rows[0][1]]
