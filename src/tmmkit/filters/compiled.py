@@ -262,7 +262,7 @@ def _loop_body(args):
     return ERR_NONE, -1, 0.0, -1, nrep
 
 
-FILTERS = {"ekf": (False, False), "ukf": (True, True), "ukf_propagated": (True, False)}
+LOOP_FILTERS = {"ekf": (False, False), "ukf": (True, True), "ukf_propagated": (True, False)}
 """Loop filter name -> (``_UKF``, ``_REDRAW``) of :func:`_loop_body`."""
 
 
@@ -276,7 +276,7 @@ _MODEL_KERNELS = {
 
 
 def _specialised(mid: int, filt: str):
-    """The compiled run loop of ``filt`` (:data:`FILTERS`) over the model ``mid``:
+    """The compiled run loop of ``filt`` (:data:`LOOP_FILTERS`) over the model ``mid``:
     :func:`_loop_body`'s code with the model's kernels and the filter's switches bound in its
     globals. Not an inlined body behind a wrapper: numba inlines by deep-copying the callee's
     IR block by block (numba issue #8989), ~10 s of the first compilation for a body this
@@ -285,7 +285,7 @@ def _specialised(mid: int, filt: str):
     import types
 
     model, f_rows, jac_rows, discretise = _MODEL_KERNELS[mid]
-    ukf, redraw = FILTERS[filt]
+    ukf, redraw = LOOP_FILTERS[filt]
     g = dict(_loop_body.__globals__)
     g.update(_f_rows=f_rows, _jac_rows=jac_rows, _discretise=discretise, _UKF=ukf,
              _REDRAW=redraw)
@@ -296,7 +296,7 @@ def _specialised(mid: int, filt: str):
     return jit(f)
 
 
-LOOPS = {(mid, filt): _specialised(mid, filt) for mid in _MODEL_KERNELS for filt in FILTERS}
+LOOPS = {(mid, filt): _specialised(mid, filt) for mid in _MODEL_KERNELS for filt in LOOP_FILTERS}
 """(model number, loop filter name) -> its compiled run loop; each compiles on its first call."""
 
 
