@@ -61,4 +61,8 @@ def missing_docstrings(package: str = PACKAGE) -> list[str]:
             obj = getattr(module, name)
             if (inspect.isclass(obj) or callable(obj)) and not _documented(obj):
                 missing.append(f"{modname}.{name}")
+            elif not (inspect.isclass(obj) or callable(obj)) and not inspect.getdoc(obj):
+                # data: numpydoc reads the value's own docstring (GL08 when it has none, e.g. a
+                # MappingProxyType), not the attribute docstring after its assignment
+                missing.append(f"{modname}.{name}")
     return missing

@@ -12,8 +12,8 @@ One frozen dataclass per family, held by ``RobustResult.details`` (``res.details
 - :class:`RansacDetails` (``ransac``): trials, threshold, consensus.
 
 Fields that refer to observations are of two kinds, marked in their metadata: per-observation
-values (arrays of length m, :data:`PER_OBSERVATION`, :data:`WEIGHT_PER_OBSERVATION`) and
-observation indices (0-based, :data:`OBSERVATION_INDICES`). :meth:`Details.on_rows`
+values (arrays of length m, ``PER_OBSERVATION``, ``WEIGHT_PER_OBSERVATION``) and
+observation indices (0-based, ``OBSERVATION_INDICES``). :meth:`Details.on_rows`
 re-expresses the details of a fit of some of the observations (those of non-zero a priori
 weight, :mod:`tmmkit.robust.weights`) over all of them; :meth:`Details.to_dict` is their JSON
 form, part of
@@ -323,9 +323,6 @@ RobustDetails = (
 """Any family's details (the type of ``RobustResult.details``)."""
 
 __all__ = [
-    "OBSERVATION_INDICES",
-    "PER_OBSERVATION",
-    "WEIGHT_PER_OBSERVATION",
     "Details",
     "ForwardSearchDetails",
     "GMDetails",
