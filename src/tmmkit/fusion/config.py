@@ -73,7 +73,11 @@ class FusionConfig(BaseModel):
     )
     n_particles: int = Field(2000, ge=10, description="Particles of the particle filter (pf).")
     n_particles_upf: int = Field(
-        1000, ge=10, description="Particles of the unscented particle filter (upf)."
+        2000,
+        ge=10,
+        description="Particles of the unscented particle filter (upf): the particle filter's "
+        "count, its proposal being inert where the fixes arrive with odometer readings "
+        "(docs/filters.md).",
     )
     particle_likelihood: Literal["student", "huber", "gaussian"] = Field(
         "student",
