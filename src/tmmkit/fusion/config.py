@@ -73,11 +73,7 @@ class FusionConfig(BaseModel):
     )
     n_particles: int = Field(2000, ge=10, description="Particles of the particle filter (pf).")
     n_particles_upf: int = Field(
-        2000,
-        ge=10,
-        description="Particles of the unscented particle filter (upf): the particle filter's "
-        "count, its proposal being inert where the fixes arrive with odometer readings "
-        "(docs/filters.md).",
+        1000, ge=10, description="Particles of the unscented particle filter (upf)."
     )
     particle_likelihood: Literal["student", "huber", "gaussian"] = Field(
         "student",
