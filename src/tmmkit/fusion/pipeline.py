@@ -68,10 +68,10 @@ SELF_CALIBRATING = GAUSSIAN_FILTERS + PARTICLE_FILTERS
 (noise_estimation); the IMM runs without both."""
 UNCALIBRATED_UNDER_AUTO = ("upf",)
 """Filters that carry no calibration states under ``self_calibration = "auto"`` (on request
-only): the UPF with the Rao-Blackwellised scale gave 23.3 / 11.1 / 11.3 m filtered on Berlin
-(seeds 0-2; seed 0 with 2000 particles 19.2 m), its scale settling at 0.955 +- 0.0005 after
-0.81 at 30 s, against 12.5 / 11.1 / 13.4 m without it; in the simulated guarantee grid it meets
-the 1.2 x UKF target in 16 of 16 cells with the scale, 12 without (docs/filters.md)."""
+only): the UPF with the Rao-Blackwellised scale and 1000 particles gave 23.3 / 11.1 / 11.3 m
+filtered on Berlin (seeds 0-2), with 2000 10.6 / 12.0 / 12.1 m, but then 1.46 x the UKF in the
+quick grid's "5 m, 3 %, yaw rate" cell (docs/filters.md, "Calibration states": on Berlin and
+in the simulations its proposal is inert, so it is the PF, whose scale's spread collapses)."""
 SIGMA_ZUPT = 0.01
 """Sigma of the zero-velocity pseudo-measurement at stops [m/s]."""
 SIGMA_ZARU = 0.002
