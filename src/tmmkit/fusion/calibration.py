@@ -86,13 +86,22 @@ def dead_reckoning(
     parameters p = (e0, n0, theta0, scale, yaw-rate bias): trapezoidal integration of
     theta = theta0 + int (w - b) and position = (e0, n0) + int k v (cos theta, sin theta), of
     the point at body ``lever_arm`` (forward, left) [m] from the integrated one."""
-    e0, n0, th0, k, b = p
+    e0, n0 = p[0], p[1]
+    _, _, _, Ie, In, de, dn = _integrals(t, v, w, p, lever_arm)
+    return np.column_stack([e0 + Ie + de, n0 + In + dn])
+
+
+def _integrals(t, v, w, p, lever_arm):
+    """The heading theta, the along-track terms k v (cos, sin) theta, their trapezoidal
+    integrals I_e, I_n from t_0 and the lever offset (de, dn) of :func:`dead_reckoning`."""
+    _, _, th0, k, b = p
     ww = (np.zeros_like(v) if w is None else w) - b
     th = th0 + cumulative_trapezoid(ww, t, initial=0.0)
-    e = e0 + cumulative_trapezoid(k * v * np.cos(th), t, initial=0.0)
-    n = n0 + cumulative_trapezoid(k * v * np.sin(th), t, initial=0.0)
+    kc, ks = k * v * np.cos(th), k * v * np.sin(th)
+    Ie = cumulative_trapezoid(kc, t, initial=0.0)
+    In = cumulative_trapezoid(ks, t, initial=0.0)
     de, dn = lever_offset(th, lever_arm)
-    return np.column_stack([e + de, n + dn])
+    return th, kc, ks, Ie, In, de, dn
 
 
 def _dead_reckoning_jacobian(t, v, w, p, lever_arm):
@@ -105,13 +114,8 @@ def _dead_reckoning_jacobian(t, v, w, p, lever_arm):
     lever offset by 90 degrees, (-I_n, I_e); d/dk = I / k; theta depends on b through
     -(t - t_0), so d/db = int k v (sin, -cos) (t - t_0) dt plus the lever offset turned by
     90 degrees times -(t - t_0)."""
-    e0, n0, th0, k, b = p
-    ww = (np.zeros_like(v) if w is None else w) - b
-    th = th0 + cumulative_trapezoid(ww, t, initial=0.0)
-    kc, ks = k * v * np.cos(th), k * v * np.sin(th)
-    Ie = cumulative_trapezoid(kc, t, initial=0.0)
-    In = cumulative_trapezoid(ks, t, initial=0.0)
-    de, dn = lever_offset(th, lever_arm)
+    e0, n0, k = p[0], p[1], p[3]
+    _, kc, ks, Ie, In, de, dn = _integrals(t, v, w, p, lever_arm)
     tau = t - t[0]
     Jb = np.column_stack([cumulative_trapezoid(ks * tau, t, initial=0.0) + dn * tau,
                           -cumulative_trapezoid(kc * tau, t, initial=0.0) - de * tau])
