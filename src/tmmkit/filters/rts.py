@@ -14,13 +14,11 @@ All gains are computed in one batched solve.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from tmmkit.errors import InputError, NumericalError
 from tmmkit.filters.result import FilterResult
-from tmmkit.motion.angles import INV_TWO_PI, TWO_PI, wrap
+from tmmkit.motion.angles import wrap, wrap_float
 
 
 def _gains(P_pred: np.ndarray, cross: np.ndarray) -> np.ndarray:
@@ -34,11 +32,10 @@ def _gains(P_pred: np.ndarray, cross: np.ndarray) -> np.ndarray:
 def _step(x, P, B, x_pred_next, P_pred_next, x_next, P_next, heading: list[int]):
     """One RTS step (module docstring): (x_k|N, P_k|N) from the step's filtered state, gain and
     the next event's prediction and smoothed state; the heading difference wrapped as one float
-    (the same floating-point operations as :func:`tmmkit.motion.angles.wrap`)."""
+    (:func:`tmmkit.motion.angles.wrap_float`)."""
     d = x_next - x_pred_next
     for i in heading:
-        a = float(d[i])
-        d[i] = a - TWO_PI * math.floor((a + math.pi) * INV_TWO_PI)
+        d[i] = wrap_float(float(d[i]))
     Pk = P + B @ (P_next - P_pred_next) @ B.T
     return x + B @ d, 0.5 * (Pk + Pk.T)
 
