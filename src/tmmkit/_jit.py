@@ -184,3 +184,21 @@ def jit(fn=None, **options):
             return njit(**options)(f)
 
     return compile_(fn) if fn is not None else compile_
+
+
+def specialised(body, name: str, doc: str, **constants):
+    """A compiled copy of the function ``body`` named ``name`` whose globals ``constants``
+    (names that ``body`` reads, e.g. a kernel to call or a bool switch) are bound to the given
+    values: numba freezes globals as compile-time constants and prunes the branches they
+    decide before typing, so each copy compiles only its own code (one body for several
+    filters or models, without the cost of inlining a body behind a wrapper: numba issue
+    #8989). numba caches each copy like a module-level function, under ``name``."""
+    import types
+
+    g = dict(body.__globals__)
+    g.update(constants)
+    f = types.FunctionType(body.__code__, g, name, body.__defaults__)
+    f.__qualname__ = name
+    f.__module__ = body.__module__
+    f.__doc__ = doc
+    return jit(f)

@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from tmmkit._jit import jit
+from tmmkit._jit import jit, specialised
 from tmmkit.filters.kernels import (
     ERR_NONE,
     SQRT_IDS,
@@ -29,7 +29,8 @@ from tmmkit.filters.kernels import (
     copy1,
     copy2,
     ekf_covariance,
-    gaussian_update,
+    gaussian_update_joseph,
+    gaussian_update_plain,
     matmul_into,
     sigma_cross_into,
     sigma_points_into,
@@ -86,7 +87,7 @@ def _recorded_sqrt(P, method, S, rep, nrep, k):
 
 # The names the run loop's body reads as compile-time constants: each loop of LOOPS binds its
 # model's kernels and its filter in its own globals (:func:`_specialised`); never used as such.
-_f_rows = _jac_rows = _discretise = None
+_f_rows = _jac_rows = _discretise = _update = None
 _UKF = _REDRAW = False
 
 
@@ -109,49 +110,39 @@ def _loop_body(args):
     xs, Ps, xps, Pps, Cs, inn, Sout, nis_out, st, rep = outs
     n = x0.shape[0]
     K = t.shape[0]
-    x = x0.copy()
+    x = x0.copy()  # the prior of the next event: then a row of the results (xs[k], Ps[k])
     P = P0.copy()
-    xp = np.empty(n)
-    Pp = np.empty((n, n))
-    C = np.empty((n, n))
     Q = np.empty((n, n))
     F = np.empty((n, n))
     S = np.empty((n, n))
     X = np.empty((2 * n + 1, n))
     Y = np.empty((2 * n + 1, n))
     D = np.empty((2 * n + 1, n))
-    x_new = np.empty(n)
-    P_new = np.empty((n, n))
     step = np.empty(1)
-    # per measurement model: indices, angles, H, and the work arrays of its dimension m
-    J = dims.shape[0]
-    sels = [idx[j, : dims[j]].copy() for j in range(J)]
-    angles = [angs[j, : n_angs[j]].copy() for j in range(J)]
-    Hs = [np.zeros((dims[j], n)) for j in range(J)]
-    for j in range(J):
-        if mtype[j] == MEAS_DIRECT:
-            for i in range(dims[j]):
-                Hs[j][i, sels[j][i]] = 1.0
-    zps = [np.empty(dims[j]) for j in range(J)]
-    nus = [np.empty(dims[j]) for j in range(J)]
-    zks = [np.empty(dims[j]) for j in range(J)]
-    Pxzs = [np.empty((n, dims[j])) for j in range(J)]
-    HPHs = [np.empty((dims[j], dims[j])) for j in range(J)]
-    Sms = [np.empty((dims[j], dims[j])) for j in range(J)]
-    Rks = [np.empty((dims[j], dims[j])) for j in range(J)]
-    Zs = [np.empty((2 * n + 1, dims[j])) for j in range(J)]
-    Dzs = [np.empty((2 * n + 1, dims[j])) for j in range(J)]
+    # the work arrays of a measurement of dimension m: flat buffers for the largest m, viewed
+    # at each update as the current model's (m,), (n, m), (m, m) ... (C-contiguous views;
+    # one buffer each instead of one array per model: ~27 % of the loop's code was the lists)
+    N = 2 * n + 1
+    mmax = 1
+    for j in range(dims.shape[0]):
+        mmax = max(mmax, dims[j])
+    zpb, nub, zkb = np.empty(mmax), np.empty(mmax), np.empty(mmax)
+    Pxzb, Hb = np.empty(n * mmax), np.empty(mmax * n)
+    mmb = np.empty(3 * mmax * mmax)  # HPH, Rk, Sm
+    zdb = np.empty(2 * N * mmax)  # Z, Dz
     have_sig = False
     nrep = 0
     t_prev = t0
     for k in range(K):
         dt = t[k] - t_prev
         t_prev = t[k]
+        xp, Pp, C = xps[k], Pps[k], Cs[k]  # the prediction is written in place
         if dt > 0.0:
             if noise_mode == 1:
                 _discretise(x, dt, Qm, Q)
+                Qd = Q
             else:
-                copy2(Qm, Q)
+                Qd = Qm
             if _UKF:
                 nrep = _recorded_sqrt(P, sqrt_method, S, rep, nrep, k)
                 if nrep < 0:
@@ -159,55 +150,64 @@ def _loop_body(args):
                 sigma_points_into(x, S, eta, X)
                 step[0] = dt
                 _f_rows(X, step, Y)  # as model.f(X, dt) of the Python loop
-                ukf_predict_moments(Y, S, Wm, Wc, eta, angle, Q, xp, D, Pp, C)
+                ukf_predict_moments(Y, S, Wm, Wc, eta, angle, Qd, xp, D, Pp, C)
                 have_sig = True
             else:
                 step[0] = dt
                 _jac_rows(x.reshape((1, n)), step, F.reshape((1, n, n)))
                 _f_rows(x.reshape((1, n)), step, xp.reshape((1, n)))
-                ekf_covariance(F, P, Q, Pp, C)
-        else:
+                ekf_covariance(F, P, Qd, Pp, C)
+        else:  # no time passed: the prediction is the prior, C = P
             copy1(x, xp)
-            copy2(P, Pp)
-            copy2(P, C)
+            for r in range(n):
+                for c in range(n):
+                    Pp[r, c] = P[r, c]
+                    C[r, c] = P[r, c]
             have_sig = False
-        copy1(xp, xps[k])
-        copy2(Pp, Pps[k])
-        copy2(C, Cs[k])
         if valid[k]:
             j = kind[k]
             m = dims[j]
             typ = mtype[j]
-            sel, zp, Pxz, HPH = sels[j], zps[j], Pxzs[j], HPHs[j]
+            sel = idx[j, :m]
+            ang = angs[j, : n_angs[j]]
+            zp, zk, nu = zpb[:m], zkb[:m], nub[:m]
+            Pxz = Pxzb[: n * m].reshape((n, m))
+            mm = mmb[: 3 * m * m].reshape((3, m, m))
+            HPH, Rk, Sm = mm[0], mm[1], mm[2]
+            if _UKF:
+                H = F  # unused by the UKF's update
+            else:
+                H = Hb[: m * n].reshape((m, n))  # the EKF's (Joseph form)
             if _UKF and typ != MEAS_DIRECT:  # h nonlinear: the unscented transform
-                Z = Zs[j]
+                zd = zdb[: 2 * N * m].reshape((2, N, m))
+                Z, Dz = zd[0], zd[1]
                 if _REDRAW or not have_sig:  # points redrawn from the prediction (Saerkkae)
                     nrep = _recorded_sqrt(Pp, sqrt_method, S, rep, nrep, k)
                     if nrep < 0:
                         return ERR_NONFINITE_COVARIANCE, k, 0.0, -1, -nrep - 1
                     sigma_points_into(xp, S, eta, X)
-                    for i in range(2 * n + 1):
+                    for i in range(N):
                         measure_into(typ, mpar[j], mlev[j], X[i], Z[i])
-                    unscented_measurement(Z, Wm, Wc, angles[j], zp, Dzs[j], HPH)
-                    sigma_cross_into(S, Dzs[j], eta * Wc[1], Pxz)
+                    unscented_measurement(Z, Wm, Wc, ang, zp, Dz, HPH)
+                    sigma_cross_into(S, Dz, eta * Wc[1], Pxz)
                 else:  # the propagated points (Wan-van der Merwe)
-                    for i in range(2 * n + 1):
+                    for i in range(N):
                         measure_into(typ, mpar[j], mlev[j], Y[i], Z[i])
-                    unscented_measurement(Z, Wm, Wc, angles[j], zp, Dzs[j], HPH)
-                    weighted_cross_into(D, Dzs[j], Wc, Pxz)
-            elif typ != MEAS_DIRECT:  # EKF: h and H at the prediction
-                H = Hs[j]
+                    unscented_measurement(Z, Wm, Wc, ang, zp, Dz, HPH)
+                    weighted_cross_into(D, Dz, Wc, Pxz)
+            elif not _UKF and typ != MEAS_DIRECT:  # EKF: h and H at the prediction
                 measure_into(typ, mpar[j], mlev[j], xp, zp)
                 measure_jacobian_into(typ, mpar[j], mlev[j], xp, H)
                 matmul_into(Pp, H.T, Pxz)
                 matmul_into(H, Pxz, HPH)
             elif _UKF and not _REDRAW and have_sig:  # the propagated points (Wan-van der Merwe)
-                Z = Zs[j]
-                for i in range(2 * n + 1):
+                zd = zdb[: 2 * N * m].reshape((2, N, m))
+                Z, Dz = zd[0], zd[1]
+                for i in range(N):
                     for c in range(m):
                         Z[i, c] = Y[i, sel[c]]
-                unscented_measurement(Z, Wm, Wc, angles[j], zp, Dzs[j], HPH)
-                weighted_cross_into(D, Dzs[j], Wc, Pxz)
+                unscented_measurement(Z, Wm, Wc, ang, zp, Dz, HPH)
+                weighted_cross_into(D, Dz, Wc, Pxz)
             else:  # h = x[sel]: closed-form moments
                 for c in range(m):
                     zp[c] = xp[sel[c]]
@@ -216,13 +216,17 @@ def _loop_body(args):
                 for r in range(m):
                     for c in range(m):
                         HPH[r, c] = Pxz[sel[r], c]
+                if not _UKF:
+                    for r in range(m):
+                        for c in range(n):
+                            H[r, c] = 0.0
+                        H[r, sel[r]] = 1.0
             have_sig = False
-            zk, Rk, nu, Sm = zks[j], Rks[j], nus[j], Sms[j]
             for r in range(m):
                 zk[r] = z[k, r]
                 for c in range(m):
                     Rk[r, c] = R[k, r, c]
-            nis, status, err, value = gaussian_update(
+            nis, status, err, value = _update(
                 xp,
                 Pp,
                 zp,
@@ -230,21 +234,18 @@ def _loop_body(args):
                 HPH,
                 zk,
                 Rk,
-                angles[j],
+                ang,
                 True,
-                not _UKF,
-                Hs[j],
+                H,
                 gate[j],
                 huber[j],
-                x_new,
-                P_new,
+                xs[k],
+                Ps[k],
                 nu,
                 Sm,
             )
             if err != ERR_NONE:
                 return err, k, value, j, nrep
-            copy1(x_new, x)
-            copy2(P_new, P)
             for r in range(m):
                 inn[k, r] = nu[r]
                 for c in range(m):
@@ -252,13 +253,12 @@ def _loop_body(args):
             nis_out[k] = nis
             st[k] = status
         else:
-            copy1(xp, x)
-            copy2(Pp, P)
+            copy1(xp, xs[k])
+            copy2(Pp, Ps[k])
             st[k] = SKIPPED_NAN
+        x, P = xs[k], Ps[k]
         for i in angle:
             x[i] = (x[i] + math.pi) % _TWO_PI - math.pi
-        copy1(x, xs[k])
-        copy2(P, Ps[k])
     return ERR_NONE, -1, 0.0, -1, nrep
 
 
@@ -277,23 +277,23 @@ _MODEL_KERNELS = {
 
 def _specialised(mid: int, filt: str):
     """The compiled run loop of ``filt`` (:data:`LOOP_FILTERS`) over the model ``mid``:
-    :func:`_loop_body`'s code with the model's kernels and the filter's switches bound in its
-    globals. Not an inlined body behind a wrapper: numba inlines by deep-copying the callee's
-    IR block by block (numba issue #8989), ~10 s of the first compilation for a body this
-    size; and, unlike arguments, constant globals let numba prune the other filters' branches
-    before typing. numba caches it like a module-level function (by its own name)."""
-    import types
-
+    :func:`_loop_body`'s code with the model's kernels, the filter's switches and its
+    measurement update (the Joseph form for the EKF, ``P = Pp - K Pxz'`` for the UKF) bound
+    as constant globals (:func:`tmmkit._jit.specialised`)."""
     model, f_rows, jac_rows, discretise = _MODEL_KERNELS[mid]
     ukf, redraw = LOOP_FILTERS[filt]
-    g = dict(_loop_body.__globals__)
-    g.update(_f_rows=f_rows, _jac_rows=jac_rows, _discretise=discretise, _UKF=ukf,
-             _REDRAW=redraw)
     name = f"_{filt}_{model}"
-    f = types.FunctionType(_loop_body.__code__, g, name)
-    f.__qualname__ = name
-    f.__doc__ = f":func:`_loop_body` of the {filt.upper()} over {model.upper()}."
-    return jit(f)
+    return specialised(
+        _loop_body,
+        name,
+        f":func:`_loop_body` of the {filt.upper()} over {model.upper()}.",
+        _f_rows=f_rows,
+        _jac_rows=jac_rows,
+        _discretise=discretise,
+        _update=gaussian_update_plain if ukf else gaussian_update_joseph,
+        _UKF=ukf,
+        _REDRAW=redraw,
+    )
 
 
 LOOPS = {(mid, filt): _specialised(mid, filt) for mid in _MODEL_KERNELS for filt in LOOP_FILTERS}

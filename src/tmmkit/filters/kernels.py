@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from tmmkit._jit import jit
+from tmmkit._jit import jit, specialised
 from tmmkit.filters.result import DOWNWEIGHTED, GATED, UPDATED
 
 SQRT_CHOLESKY, SQRT_EIGEN, SQRT_SVD = 0, 1, 2
@@ -102,33 +102,37 @@ def cholesky_into(P, L):
 
 @jit
 def all_finite(A):
-    """True when every element of ``A`` is finite (no NaN, no +-inf).
+    """True when every element of the matrix ``A`` is finite (no NaN, no +-inf).
 
     Parameters
     ----------
     A : ndarray
-        Any shape; read through ``ravel``.
+        (rows, columns).
 
     Returns
     -------
     bool
     """
-    for v in A.ravel():
-        if not math.isfinite(v):
-            return False
+    for i in range(A.shape[0]):
+        for j in range(A.shape[1]):
+            if not math.isfinite(A[i, j]):
+                return False
     return True
 
 
 @jit
-def _symmetrised(P):
-    return 0.5 * (P + P.T)
+def symmetric_eigen(P):
+    """(lambda ascending, V) of the symmetrised 0.5 (P + P') by LAPACK (numpy's ``eigh``)."""
+    Ps = np.empty_like(P)
+    symmetrise_into(P, Ps)
+    return np.linalg.eigh(Ps)
 
 
 @jit
 def eigen_sqrt_into(P, S):
     """S = V diag(sqrt(max(lambda, 0))) of the symmetrised P; returns the number of clipped
     negative eigenvalues."""
-    lam, V = np.linalg.eigh(_symmetrised(P))
+    lam, V = symmetric_eigen(P)
     neg = 0
     n = P.shape[0]
     for j in range(n):
@@ -146,24 +150,29 @@ def sqrt_into(P, method, S):
 
     Cholesky: on failure, retried on the symmetrised matrix (SQRT_SYMMETRISED), then the eigen
     square root with negative eigenvalues clipped (SQRT_EIGEN_FALLBACK); SQRT_NONFINITE if P
-    has non-finite entries (nothing is computed)."""
+    has non-finite entries (nothing is computed). SVD: U diag(sqrt(s)) of the symmetrised P's
+    singular value decomposition, computed as V diag(sqrt(|lambda|)) from its eigen
+    decomposition (a symmetric matrix's singular vectors are its eigenvectors, its singular
+    values the |lambda|: the same factor up to the order and signs of its columns, which the
+    sigma points do not depend on), so that no SVD is compiled."""
     if method == SQRT_CHOLESKY:
         if cholesky_into(P, S):
             return SQRT_OK, 0
         if not all_finite(P):
             return SQRT_NONFINITE, 0
-        Ps = _symmetrised(P)
+        Ps = np.empty_like(P)
+        symmetrise_into(P, Ps)
         if cholesky_into(Ps, S):
             return SQRT_SYMMETRISED, 0
         return SQRT_EIGEN_FALLBACK, eigen_sqrt_into(Ps, S)
     if not all_finite(P):
         return SQRT_NONFINITE, 0
     if method == SQRT_SVD:
-        U, s, _ = np.linalg.svd(_symmetrised(P))
-        for j in range(s.shape[0]):
-            r = math.sqrt(s[j])
+        lam, V = symmetric_eigen(P)
+        for j in range(lam.shape[0]):
+            r = math.sqrt(abs(lam[j]))
             for i in range(P.shape[0]):
-                S[i, j] = U[i, j] * r
+                S[i, j] = V[i, j] * r
         return SQRT_OK, 0
     neg = eigen_sqrt_into(P, S)
     return (SQRT_CLIPPED if neg else SQRT_OK), neg
@@ -299,15 +308,11 @@ def _below_one(w):
 
 
 # -- Gaussian filters ----------------------------------------------------------------------------
-@jit
-def gaussian_update(
-    xp, Pp, zp, Pxz, HPH, z, R, angles, add_R, joseph, H, gate, huber_k, x, P, nu, S
-):
-    """The measurement update from the predicted moments (zp, Pxz, HPH; HPH includes R when
-    ``add_R`` is False): writes x, P, nu (wrapped at ``angles``), S = HPH + R; returns
-    (nis, status, ERR_* code, value). ``gate`` is the chi-square threshold (inf: off),
-    ``huber_k`` the Huber constant (0: off); x, P = xp, Pp when gated. Joseph form
-    P = (I - K H) Pp (I - K H)' + K R K' or P = Pp - K Pxz'; symmetrised."""
+_JOSEPH = False  # bound per copy of _gaussian_update_body (see gaussian_update)
+
+
+def _gaussian_update_body(xp, Pp, zp, Pxz, HPH, z, R, angles, add_R, H, gate, huber_k, x, P, nu, S):
+    """:func:`gaussian_update` with the covariance form fixed by the global ``_JOSEPH``."""
     m = z.shape[0]
     n = xp.shape[0]
     for i in range(m):
@@ -358,7 +363,7 @@ def gaussian_update(
         for j in range(m):
             s += K[i, j] * nu[j]
         x[i] = s
-    if joseph:
+    if _JOSEPH:
         # (I - K H) Pp (I - K H)' + K R K' as T - (T H') K' + K R K', T = Pp - K (H Pp):
         # the same products reassociated, O(n^2 m) instead of O(n^3)
         HP = np.empty((m, n))
@@ -387,6 +392,34 @@ def gaussian_update(
                 P[i, j] = Pp[i, j] - s
     symmetrise_into(P, P)
     return nis, status, ERR_NONE, 0.0
+
+
+gaussian_update_joseph = specialised(
+    _gaussian_update_body,
+    "gaussian_update_joseph",
+    ":func:`gaussian_update` in the Joseph form (the EKF's).",
+    _JOSEPH=True,
+)
+gaussian_update_plain = specialised(
+    _gaussian_update_body,
+    "gaussian_update_plain",
+    ":func:`gaussian_update` with P = Pp - K Pxz' (the UKF's; ``H`` unused).",
+    _JOSEPH=False,
+)
+
+
+def gaussian_update(
+    xp, Pp, zp, Pxz, HPH, z, R, angles, add_R, joseph, H, gate, huber_k, x, P, nu, S
+):
+    """The measurement update from the predicted moments (zp, Pxz, HPH; HPH includes R when
+    ``add_R`` is False): writes x, P, nu (wrapped at ``angles``), S = HPH + R; returns
+    (nis, status, ERR_* code, value). ``gate`` is the chi-square threshold (inf: off),
+    ``huber_k`` the Huber constant (0: off); x, P = xp, Pp when gated. Joseph form
+    P = (I - K H) Pp (I - K H)' + K R K' (``joseph``) or P = Pp - K Pxz'; symmetrised.
+    The two forms are two compiled copies of one body (:data:`gaussian_update_joseph`,
+    :data:`gaussian_update_plain`), so that a UKF never compiles the Joseph form."""
+    update = gaussian_update_joseph if joseph else gaussian_update_plain
+    return update(xp, Pp, zp, Pxz, HPH, z, R, angles, add_R, H, gate, huber_k, x, P, nu, S)
 
 
 @jit

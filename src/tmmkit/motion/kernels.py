@@ -432,7 +432,8 @@ def cv_discretise(x, dt, G, Q):
         return
     s, X = node_states(x, dt)
     J = np.empty((s.shape[0], x.shape[0], x.shape[0]))
-    cv_jacobian_rows(X, s, J)
+    for g in range(s.shape[0]):  # cv_jacobian inlined: no row-loop kernel to compile
+        cv_jacobian(X[g], s[g], J[g])
     quadrature_sum(J, G, GL_WEIGHTS, dt, Q)
 
 
@@ -444,7 +445,8 @@ def ctrv_discretise(x, dt, G, Q):
         return
     s, X = node_states(x, dt)
     J = np.empty((s.shape[0], x.shape[0], x.shape[0]))
-    ctrv_jacobian_rows(X, s, J)
+    for g in range(s.shape[0]):  # ctrv_jacobian inlined: no row-loop kernel to compile
+        ctrv_jacobian(X[g], s[g], J[g])
     quadrature_sum(J, G, GL_WEIGHTS, dt, Q)
 
 
@@ -456,7 +458,8 @@ def act_discretise(x, dt, G, Q):
         return
     s, X = node_states(x, dt)
     J = np.empty((s.shape[0], x.shape[0], x.shape[0]))
-    act_jacobian_rows(X, s, J)
+    for g in range(s.shape[0]):  # act_jacobian inlined: no row-loop kernel to compile
+        act_jacobian(X[g], s[g], J[g])
     quadrature_sum(J, G, GL_WEIGHTS, dt, Q)
 
 
@@ -468,7 +471,8 @@ def ctra_discretise(x, dt, G, Q):
         return
     s, X = node_states(x, dt)
     J = np.empty((s.shape[0], x.shape[0], x.shape[0]))
-    ctra_jacobian_rows(X, s, J)
+    for g in range(s.shape[0]):  # ctra_jacobian inlined: no row-loop kernel to compile
+        ctra_jacobian(X[g], s[g], J[g])
     quadrature_sum(J, G, GL_WEIGHTS, dt, Q)
 
 
