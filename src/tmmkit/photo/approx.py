@@ -68,6 +68,49 @@ def essential_candidates(
     return (out, mask.ravel().astype(bool)) if return_mask else out
 
 
+def plane_homography(
+    xe1: np.ndarray, xe2: np.ndarray, threshold_px: float = 2.0, max_iters: int = 200,
+    confidence: float = 0.99,
+) -> tuple[np.ndarray | None, np.ndarray]:
+    """The homography x2 ~ H x1 of the dominant plane (OpenCV's RANSAC) and its inlier mask.
+
+    xe1, xe2: image coordinates (xi, eta) [px, y up, from the principal point]; H is in
+    OpenCV's pixels (y down, from the principal point), ``threshold_px`` [px]. (None, all False)
+    when OpenCV finds none. OpenCV's random generator is used as it stands (the caller seeds it).
+    """
+    import cv2
+
+    p1 = np.column_stack([xe1[:, 0], -xe1[:, 1]])
+    p2 = np.column_stack([xe2[:, 0], -xe2[:, 1]])
+    try:
+        H, m = cv2.findHomography(p1, p2, cv2.RANSAC, threshold_px, maxIters=max_iters,
+                                  confidence=confidence)
+    except cv2.error:  # degenerate input: OpenCV's solver asserts
+        H = None
+    if H is None:
+        return None, np.zeros(len(xe1), dtype=bool)
+    return H, m.ravel().astype(bool)
+
+
+def homography_candidates(H: np.ndarray, c: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The (R, unit b) of the decompositions of a plane's homography H (:func:`plane_homography`).
+
+    Malis & Vargas 2007 (OpenCV's ``decomposeHomographyMat`` with K = diag(c, c, 1), c [px]): up
+    to four (R, t, n), two of them with the points in front of the cameras; each rotation once
+    (its +-t differ only in the sign of the base, which the caller chooses by cheirality).
+    """
+    import cv2
+
+    _, Rs, ts, _ = cv2.decomposeHomographyMat(H, np.diag([c, c, 1.0]))
+    out: list[tuple[np.ndarray, np.ndarray]] = []
+    for R, t in zip(Rs, ts, strict=True):
+        R2, b = opencv_to_photo(R, t)
+        nb = np.linalg.norm(b)
+        if nb > 0 and not any(np.allclose(R2, Q, atol=1e-9) for Q, _ in out):
+            out.append((R2, b / nb))
+    return out
+
+
 def eight_point(v1: np.ndarray, v2: np.ndarray) -> tuple[list[tuple[np.ndarray, np.ndarray]], float]:
     """Linear essential matrix (Longuet-Higgins 1981) of v1' [b]x R v2 = 0 and its decompositions.
 

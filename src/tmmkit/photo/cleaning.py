@@ -39,7 +39,12 @@ from functools import lru_cache
 import numpy as np
 
 from tmmkit.errors import InputError, NumericalError
-from tmmkit.photo.approx import eight_point, essential_candidates
+from tmmkit.photo.approx import (
+    eight_point,
+    essential_candidates,
+    homography_candidates,
+    plane_homography,
+)
 from tmmkit.photo.batch import newton_step_common, solve_subsets, subset_residuals
 from tmmkit.photo.coplanarity import CoplanarityModel, Parametrisation, image_vectors
 from tmmkit.photo.relor import (
@@ -176,9 +181,12 @@ def relative_sigmas(sig: np.ndarray) -> np.ndarray:
 def _robust_start(l: np.ndarray, c: float, sig: np.ndarray, seed: int):
     """(R, b) approximate values robust to wrong matches.
 
-    Candidates: the best of OpenCV's 5-point RANSAC decompositions (or the 8-point solution)
-    and, when the RANSAC inliers are (near) planar, the classical zero-rotation starts with the
-    base along x and along z. Each is refined by
+    Candidates: the best of OpenCV's 5-point RANSAC decompositions (or the 8-point solution);
+    the decompositions of the homography of the dominant plane of the RANSAC inliers
+    (:func:`tmmkit.photo.approx.homography_candidates`: the true orientation and its planar
+    twin) that put markedly more points in front of both cameras (:data:`FRONT_MARGIN`); and,
+    when the RANSAC inliers are (near) planar (:data:`PLANAR_FRACTION`), the classical
+    zero-rotation starts with the base along x and along z. Each is refined by
     a few iteratively reweighted Gauss-Helmert steps (Tukey's biweight, c = 4.685 MAD:
     :class:`tmmkit.robust.norms.Bisquare`, :func:`tmmkit.robust.scale.mad0`) and scored
     by the median residual (over :func:`relative_sigmas`) of the points in front of both
@@ -192,10 +200,20 @@ def _robust_start(l: np.ndarray, c: float, sig: np.ndarray, seed: int):
     if not cands:
         cands, mask = eight_point(v1, v2)[0], np.ones(len(l), dtype=bool)
     first = best_in_front(cands, v1, v2)
-    cands = [first]
+    # The planar twin: on a (nearly) planar scene the 5-point RANSAC returns the true
+    # orientation or its twin, which fits the coplanarity as well but puts about half of the
+    # points behind a camera. The decompositions of the dominant plane's homography (the true
+    # orientation and the twin) compete when one of them has markedly more points in front
+    # than the RANSAC's choice (the homography test below misses a facade with 0.4 m of relief
+    # at 15 m, where the twin was taken in 1-3 of 24 pairs).
+    H, on_plane = plane_homography(l[mask, :2], l[mask, 2:], threshold_px=2.0)
+    front0 = _front_fraction(*first, v1, v2)
+    twins = [] if H is None else [rb for rb in homography_candidates(H, c)
+                                  if _front_fraction(*rb, v1, v2) > front0 + FRONT_MARGIN]
+    cands = [first, *twins]
     # The zero-rotation starts compete only where the essential matrix may be ambiguous: a
     # (near) planar scene, where a homography explains most of the RANSAC inliers.
-    if _mostly_planar(l[mask]):
+    if mask.sum() < 8 or H is None or np.mean(on_plane) >= PLANAR_FRACTION:
         cands += [(np.eye(3), np.array([1.0, 0, 0])), (np.eye(3), np.array([0, 0, 1.0]))]
     scored = []
     ws = relative_sigmas(sig)
@@ -211,20 +229,25 @@ def _robust_start(l: np.ndarray, c: float, sig: np.ndarray, seed: int):
     if not scored:
         return first
     best_front = max(f for f, _, _ in scored)
-    ok = [t for t in scored if t[0] >= best_front - 0.1]
+    ok = [t for t in scored if t[0] >= best_front - FRONT_MARGIN]
     ro = min(ok, key=lambda t: t[1])[2]
     return ro.R, ro.b
 
 
-def _mostly_planar(l: np.ndarray, threshold_px: float = 2.0, fraction: float = 0.8) -> bool:
-    """True when a homography (OpenCV RANSAC) fits at least ``fraction`` of the tie points."""
-    import cv2
+FRONT_MARGIN = 0.1
+"""A start with a fraction of tie points in front of both cameras this much below the best
+candidate's loses (:func:`_robust_start`); a homography candidate competes only with this much
+more than the RANSAC's choice."""
 
-    if len(l) < 8:
-        return True
-    H, m = cv2.findHomography(l[:, :2], l[:, 2:], cv2.RANSAC, threshold_px, maxIters=200,
-                              confidence=0.99)
-    return H is None or float(np.mean(m)) >= fraction
+
+def _front_fraction(R: np.ndarray, b: np.ndarray, v1: np.ndarray, v2: np.ndarray) -> float:
+    """Fraction of the tie points in front of both cameras under (R, b) or (R, -b), the better."""
+    return max(float(np.mean(in_front(R, b, v1, v2))), float(np.mean(in_front(R, -b, v1, v2))))
+
+
+PLANAR_FRACTION = 0.8
+"""The scene counts as (near) planar for :func:`_robust_start` when the dominant plane's
+homography (2 px) fits this fraction of the 5-point RANSAC's inliers."""
 
 
 def _irls(l, c, sig, R0, b0, rounds: int = 3):
