@@ -13,8 +13,9 @@ findEssentialMat + recoverPose (RANSAC, LMEDS, USAC_MAGSAC) on the same points.
    sigmas from :func:`tmmkit.photo.matching.keypoint_sigmas`), which tmmkit weights by and
    OpenCV cannot. Routes: tmmkit lms+fs / lms+ransac with those sigmas, the same with one
    sigma for all points (the median), lms+ransac with the residuals of its robust stages not
-   divided by the relative sigmas (the cleaning before that change), OpenCV RANSAC / LMEDS /
-   USAC_MAGSAC (pixels and K, threshold 1 px) and USAC_MAGSAC on normalised coordinates (the
+   divided by the relative sigmas (the cleaning before that change), lms+fs / lms+ransac
+   without the homography's decompositions in the robust start (the cleaning before the planar
+   twin was handled there), OpenCV RANSAC / LMEDS / USAC_MAGSAC (pixels and K, threshold 1 px) and USAC_MAGSAC on normalised coordinates (the
    earlier setup of this benchmark).
 3. Real data: 50 consecutive pairs of KITTI odometry (frames 0-50 of kitti-odometry-seq1 in the
    shared data folder: $TMMKIT_SHARED_DATA, else ../shared/data beside the repository), SIFT tie
@@ -27,6 +28,7 @@ methods are unaffected.
 
 Writes benchmarks/results/relor.json and benchmarks/results/relor.md. Run:
     .venv/bin/python benchmarks/bench_relor.py [--trials 20] [--facade-trials 24] [--no-kitti]
+        [--synthetic-without-twins]
 """
 
 from __future__ import annotations
@@ -148,6 +150,18 @@ def unnormalised_cleaning():
         cleaning.relative_sigmas = keep
 
 
+@contextmanager
+def without_planar_twins():
+    """The cleaning without the homography's decompositions in its robust start (before the
+    planar twin was handled there)."""
+    keep = cleaning.homography_candidates
+    cleaning.homography_candidates = lambda H, c: []
+    try:
+        yield
+    finally:
+        cleaning.homography_candidates = keep
+
+
 def facade(trials: int, n: int = 150, sigma_px: float = 0.15) -> list[dict]:
     """The facade scene of issue 11 (module docstring, 2.): per cell and route the rotation
     errors [deg] of every pair, their median, RMS and max."""
@@ -173,6 +187,11 @@ def facade(trials: int, n: int = 150, sigma_px: float = 0.15) -> list[dict]:
             for route, (m, s) in routes.items():
                 add(route, clean_tiepoints(x1, x2, pair.c, sigmas=s, method=m,
                                            seed=k).orientation.R, pair.R)
+            with without_planar_twins():
+                for m in TM_METHODS:
+                    r = clean_tiepoints(x1, x2, pair.c, sigmas=sig, method=m, seed=k)
+                    add(f"tmmkit {m}, without the planar twins (before)", r.orientation.R,
+                        pair.R)
             if keypoint:
                 with unnormalised_cleaning():
                     r = clean_tiepoints(x1, x2, pair.c, sigmas=sig, method="lms+ransac", seed=k)
@@ -301,6 +320,9 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=20)
     ap.add_argument("--facade-trials", type=int, default=24)
     ap.add_argument("--no-kitti", action="store_true")
+    ap.add_argument("--synthetic-without-twins", action="store_true",
+                    help="also the synthetic table without the planar twins (the cleaning "
+                         "before they were handled), same run")
     args = ap.parse_args()
     if not args.no_kitti and not KITTI.exists():
         print(f"KITTI sample not found at {KITTI} (set TMMKIT_SHARED_DATA): its part is skipped")
@@ -308,6 +330,9 @@ def main() -> None:
            "synthetic": synthetic(args.trials),
            "kitti": None if args.no_kitti or not KITTI.exists() else kitti(),
            "opencv": cv2.__version__}
+    if args.synthetic_without_twins:
+        with without_planar_twins():
+            res["synthetic_without_planar_twins"] = synthetic(args.trials)
     OUT.mkdir(exist_ok=True)
     (OUT / "relor.json").write_text(json.dumps(res, indent=1))
     (OUT / "relor.md").write_text(markdown(res))

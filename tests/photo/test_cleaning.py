@@ -5,12 +5,15 @@ import pytest
 
 from tmmkit.frames.rotations import opk_from_matrix, rotation_angle
 from tmmkit.photo import cleaning
+from tmmkit.photo.approx import homography_candidates, plane_homography
 from tmmkit.photo.cleaning import (
     clean_tiepoints,
     overlap_zones,
     pick_zone_points,
     spread_combinations,
 )
+from tmmkit.photo.coplanarity import image_vectors
+from tmmkit.photo.relor import in_front
 from tmmkit.photo.synthetic import add_wrong_matches, synthetic_pair, with_keypoint_noise
 from tmmkit.robust.fs_envelopes import mdr_envelopes
 
@@ -169,3 +172,45 @@ def test_relative_sigmas_normalise_the_robust_stages(monkeypatch):
             large += int(np.sum(~r.inliers & ~out & (sig[:, 0] > 0.4)))
         flagged[normalised] = (good_flagged, large)
     assert flagged == {True: (0, 0), False: (13, 13)}
+
+
+def test_homography_candidates_are_the_truth_and_its_planar_twin():
+    # A noise-free planar facade: the dominant plane's homography has two decompositions with
+    # the points in front, the true orientation (exactly, base direction up to its sign) and the
+    # twin, 5.74 deg off, which puts about half of the points behind a camera.
+    pair = synthetic_pair(150, scene="planar", base="sideways", noise_px=0.0, seed=5)
+    H, on_plane = plane_homography(pair.xe1, pair.xe2)
+    assert on_plane.all()
+    v1, v2 = image_vectors(pair.xe1, pair.c), image_vectors(pair.xe2, pair.c)
+    cands = homography_candidates(H, pair.c)
+    err = [np.degrees(rotation_angle(R.T @ pair.R)) for R, _ in cands]
+    assert len(cands) == 2
+    (R_t, b_t), (R_w, b_w) = (cands[i] for i in np.argsort(err))
+    assert min(err) < 1e-6 and max(err) == pytest.approx(5.743, abs=0.01)
+    assert abs(b_t @ pair.b) / np.linalg.norm(pair.b) == pytest.approx(1.0, abs=1e-9)
+    assert in_front(R_t, -b_t, v1, v2).all() or in_front(R_t, b_t, v1, v2).all()
+    assert max(in_front(R_w, s * b_w, v1, v2).mean() for s in (1, -1)) < 0.55
+
+
+@pytest.mark.parametrize(("trial", "keypoint", "method"), [
+    (0, False, "lms+fs"), (22, True, "lms+fs"), (23, True, "lms+ransac")])
+def test_near_planar_facade_does_not_end_at_the_twin(monkeypatch, trial, keypoint, method):
+    # The nearly planar facade of issue 11 (0.4 m of relief at 15 m, 30 % wrong matches;
+    # benchmarks/bench_relor.py facade(), these trials): the 5-point RANSAC returns the planar
+    # twin and the dominant-plane test (80 % of its inliers within 2 px) misses the scene, so
+    # the cleaning ended 5.7-5.8 deg off with half of the good points flagged (behind a camera
+    # under the twin). With the homography's decompositions in the robust start it keeps every
+    # good point and ends within 0.05 deg.
+    pair = synthetic_pair(150, scene="relief", base="sideways", relief_m=0.4,
+                          seed=1000 * trial + 7)
+    sig = 0.15
+    if keypoint:
+        pair, sig = with_keypoint_noise(pair, seed=1000 * trial + 9)
+    x1, x2, out = add_wrong_matches(pair, 0.3, seed=1000 * trial + 8)
+    r = clean_tiepoints(x1, x2, pair.c, sigmas=sig, method=method, seed=trial)
+    assert np.degrees(rotation_angle(r.orientation.R.T @ pair.R)) < 0.05
+    assert np.all(r.inliers[~out]) and np.sum(r.inliers & out) <= 2
+    monkeypatch.setattr(cleaning, "homography_candidates", lambda H, c: [])
+    before = clean_tiepoints(x1, x2, pair.c, sigmas=sig, method=method, seed=trial)
+    assert np.degrees(rotation_angle(before.orientation.R.T @ pair.R)) > 5.5
+    assert np.sum(before.inliers & ~out) < 65
