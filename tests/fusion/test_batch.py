@@ -67,6 +67,45 @@ def test_multipath_bursts_are_rejected(tmp_path):
     assert rmse < 0.05 * d.gnss_rmse()
 
 
+def test_bursty_nlos_errors_keep_the_white_model(tmp_path, monkeypatch):
+    # urban NLOS-like fixes (the Berlin failure, docs/fusion.md): 2 m white + 3 m Gauss-Markov
+    # (tau 5 s) + 30 m bursts of 8 s, 4 a minute (half the fixes), 5 Hz. The structure function
+    # finds a correlated part; with it as states the white variance factor collapses (the states
+    # absorb the bursts, whose robust weights stay at ~0.7) and the error is 5.74 m; the check
+    # on that factor keeps the white model, whose robust weights reject the bursts: 2.03 m
+    import tmmkit.fusion.batch as batch
+
+    spec = dict(duration=180, gnss_rate=5, gnss_white=2.0, gnss_correlated=3.0, gnss_tau=5.0,
+                bursts_per_min=4, burst_size=30.0, burst_length=8.0, seed=31)
+    d, r, rmse, _ = _run(tmp_path, **spec)
+    te, tn = d.truth_at(d.gnss_t)
+    burst = np.hypot(d.gnss_e - te, d.gnss_n - tn) > 15.0
+    st = r.extras["fix_error_structure"]
+    assert st["significant"] and not st["consistent"] and not r.correlated_states
+    assert st["white_factor"] < 0.01  # 0.001 measured (the floor VCE_MIN_FACTOR)
+    assert burst.mean() > 0.3  # 0.50
+    assert np.mean(r.weights[burst]) < 0.05  # 0.00: rejected
+    assert rmse < 0.1 * d.gnss_rmse()  # 2.03 m against 27.6 m
+    monkeypatch.setattr(batch, "WHITE_FACTOR_MIN", 0.0)  # the states kept, as before the check
+    _, r_gm, rmse_gm, _ = _run(tmp_path / "gm", **spec)
+    assert r_gm.correlated_states
+    assert np.mean(r_gm.weights[burst]) > 0.5  # 0.73: the bursts not seen
+    assert rmse_gm > 2.0 * rmse  # 5.74 m
+
+
+def test_no_yaw_rate_ignores_a_bias_start_value(tmp_path):
+    # without a yaw rate the bias is not observable: a start value from elsewhere (the pipeline's
+    # dead-reckoning calibration gave 1.97 rad/s on a grid cell, 177 m batch error) is ignored
+    d = simulate_drive(DriveSpec(duration=60, gnss_rate=5, gnss_white=1.0, gnss_correlated=0.0,
+                                 yaw_rate=False, seed=14))
+    p = d.write(tmp_path)
+    fixes, odo = read_track(p["gnss"], frame=d.frame), read_odometer(p["odometer"])
+    r0 = batch_adjustment(fixes, odo)
+    r1 = batch_adjustment(fixes, odo, bias0=2.0)
+    np.testing.assert_allclose(r1.trajectory.e, r0.trajectory.e, rtol=0, atol=1e-9)
+    assert r1.yaw_rate_bias == r0.yaw_rate_bias
+
+
 def test_leverages_equal_the_dense_hat_matrix():
     # rows touching two consecutive epochs and the border: diag(J N^-1 J') by the selected
     # inverse equals the dense computation, and the leverages sum to the number of unknowns

@@ -356,7 +356,9 @@ def print_run(console: Console, run) -> None:
             f"{'' if batch['converged'] else ' (not converged)'}, "
             f"{100 * batch['share_downweighted']:.0f} % of the fixes down-weighted; fix error "
             + (f"white {st['sigma_white']:.2f} m + correlated {st['sigma_correlated']:.2f} m "
-               f"(tau {st['tau']:.0f} s) as states" if batch["correlated_states"] else "white")
+               f"(tau {st['tau']:.0f} s) as states" if batch["correlated_states"] else "white"
+               + (f" (its Gauss-Markov states left: white factor {st['white_factor']:.2f})"
+                  if st.get("significant") else ""))
             + f"; odometer scale {batch['odometer_scale']:.5f} +- "
             f"{batch['odometer_scale_std']:.5f}"
         )

@@ -25,8 +25,13 @@ Robustness: the fixes are reweighted by their whitened 2D residual d_k (chi with
 freedom for a good fix): Huber's weight with k = sqrt(chi2_2(0.95)) = 2.448, then, in a second
 stage, fixes with d_k > sqrt(chi2_2(1 - REJECT_ALPHA)) get weight 0 (multipath, jumps).
 
-Known limit: time-correlated fix errors (a receiver's own filter) are treated as white, so at a
-high fix rate the formal sigmas are too small (the trajectory itself is not biased by it).
+Time-correlated fix errors (a receiver's own filter, NLOS): where :func:`fix_error_structure`
+finds a significant first-order Gauss-Markov part, the adjustment is repeated with it as states,
+and kept only if that adjustment confirms the structure function's white part (its Helmert
+factor c_fix >= WHITE_FACTOR_MIN). Where the fix errors are not white + Gauss-Markov (urban NLOS:
+bursty, heavy-tailed, not zero-mean), the states absorb the white part as well (c_fix collapses),
+the robust weights on the white residual no longer see the bursts, and the white model with its
+robust weights is kept; its formal sigmas are then too small at a high fix rate.
 
 Solved by Gauss-Newton on block-tridiagonal normal equations with a border of two
 (:class:`tmmkit.fusion.graph.BorderedBanded`), like the tight adjustment.
@@ -151,7 +156,8 @@ class BatchResult:
             "variance_inflation": self.variance_inflation(),
             "fix_error_structure": {
                 k: v for k, v in (self.extras.get("fix_error_structure") or {}).items()
-                if k in ("sigma_white", "sigma_correlated", "tau", "significant")
+                if k in ("sigma_white", "sigma_correlated", "tau", "significant",
+                         "white_factor", "consistent")
             },
         }
 
@@ -164,8 +170,11 @@ class BatchResult:
 
     @property
     def correlated_states(self) -> bool:
-        """Whether the fixes' time-correlated error was carried as Gauss-Markov states."""
-        return bool((self.extras.get("fix_error_structure") or {}).get("significant"))
+        """Whether the fixes' time-correlated error was carried as Gauss-Markov states: found
+        significant by the structure function and confirmed by the adjustment with the states
+        (its white variance factor at least :data:`WHITE_FACTOR_MIN`)."""
+        st = self.extras.get("fix_error_structure") or {}
+        return bool(st.get("significant") and st.get("consistent"))
 
 
 class _Graph:
@@ -268,6 +277,14 @@ class _Graph:
         return r / (c["fixes"] * self.sig_fix)
 
 
+WHITE_FACTOR_MIN = 0.5
+"""Smallest variance factor c_fix of the white part with the Gauss-Markov states at which they
+are kept. The structure function measured sigma_w, so the states' adjustment should find
+c_fix ~ 1; a collapse (the states absorb the white part too: the two parts are not separated,
+the data are not a white + first-order Gauss-Markov error) falls back to the white model. Chosen
+on the 16 cells of the quick guarantee grid (c_fix 0.95-1.02 where the states were kept; 0.001
+in the one cell whose states diverged, 177 m) and the Berlin drive (0.087; docs/fusion.md)."""
+
 START_WINDOW = 10.0
 """[m] half-length of the along-track window of the start headings (plus 3 fix sigmas)."""
 START_ODOMETER_FACTOR = 30.0
@@ -323,6 +340,10 @@ def batch_adjustment(
     else:
         D = W = np.zeros(t.size - 1)
         cov_v = cov_w = np.zeros(t.size - 1, dtype=bool)
+    if not cov_w.any():
+        # no yaw rate: the bias is not observable, and a start value from elsewhere (a dead-
+        # reckoning calibration without a yaw rate) would turn every heading by bias0 T
+        bias0 = 0.0
     if start is not None:
         if start.heading is None:
             raise InputError("batch adjustment: the start trajectory needs a heading")
@@ -367,8 +388,12 @@ def batch_adjustment(
                 x2[g2.col(j)] = x[g.col(j)]
             x2[g2.iscale], x2[g2.ibias] = x[g.iscale], x[g.ibias]
             c2 = {**c, "fixes": 1.0, "correlated": 1.0}
-            x, c, wf, it2, converged, redundancy = _adjust(g2, x2, c2, wf, cfg)
-            g, it = g2, it + it2
+            x2, c2, wf2, it2, conv2, red2 = _adjust(g2, x2, c2, wf, cfg)
+            it += it2
+            structure["white_factor"] = float(c2["fixes"])
+            structure["consistent"] = bool(c2["fixes"] >= WHITE_FACTOR_MIN)
+            if structure["consistent"]:
+                g, x, c, wf, converged, redundancy = g2, x2, c2, wf2, conv2, red2
     res = _result(g, x, wf, c, redundancy, fixes, it, converged)
     res.extras["fix_error_structure"] = structure
     return res

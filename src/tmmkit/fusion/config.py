@@ -110,8 +110,9 @@ class FusionConfig(BaseModel):
     batch_correlated: bool = Field(
         True,
         description="Batch adjustment: estimate the fixes' time-correlated error and carry it "
-        "as Gauss-Markov states where it is significant (docs/fusion.md: chosen on simulated "
-        "drives; the Berlin drive is better without, 5.90 against 9.17 m).",
+        "as Gauss-Markov states where it is significant and the adjustment with them confirms "
+        "its white part (docs/fusion.md: chosen on simulated drives; on the Berlin drive the "
+        "check keeps the white model, 5.90 m against 9.17 m with the states).",
     )
     tight: bool | None = Field(
         None,
