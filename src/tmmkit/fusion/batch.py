@@ -282,8 +282,9 @@ WHITE_FACTOR_MIN = 0.5
 are kept. The structure function measured sigma_w, so the states' adjustment should find
 c_fix ~ 1; a collapse (the states absorb the white part too: the two parts are not separated,
 the data are not a white + first-order Gauss-Markov error) falls back to the white model. Chosen
-on the 16 cells of the quick guarantee grid (c_fix 0.95-1.02 where the states were kept; 0.001
-in the one cell whose states diverged, 177 m) and the Berlin drive (0.087; docs/fusion.md)."""
+on the 16 cells of the quick guarantee grid (c_fix 0.92-1.02 in the 15 that find the states),
+the Berlin drive (0.087) and the bursty NLOS-like drive of tests/fusion/test_batch.py (0.001;
+docs/fusion.md)."""
 
 START_WINDOW = 10.0
 """[m] half-length of the along-track window of the start headings (plus 3 fix sigmas)."""
