@@ -29,9 +29,10 @@ Time-correlated fix errors (a receiver's own filter, NLOS): where :func:`fix_err
 finds a significant first-order Gauss-Markov part, the adjustment is repeated with it as states,
 and kept only if that adjustment confirms the structure function's white part (its Helmert
 factor c_fix >= WHITE_FACTOR_MIN). Where the fix errors are not white + Gauss-Markov (urban NLOS:
-bursty, heavy-tailed, not zero-mean), the states absorb the white part as well (c_fix collapses),
-the robust weights on the white residual no longer see the bursts, and the white model with its
-robust weights is kept; its formal sigmas are then too small at a high fix rate.
+bursty, heavy-tailed, not zero-mean), the states absorb the bursts, the robust weights on the
+white residual no longer see them, the alternation of those weights with the variance components
+drives c_fix to collapse, and the white model with its robust weights is kept; its formal sigmas
+are then too small at a high fix rate.
 
 Solved by Gauss-Newton on block-tridiagonal normal equations with a border of two
 (:class:`tmmkit.fusion.graph.BorderedBanded`), like the tight adjustment.
