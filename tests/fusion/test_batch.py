@@ -72,12 +72,13 @@ def test_bursty_nlos_errors_keep_the_white_model(tmp_path, monkeypatch):
     # (tau 5 s) + 30 m bursts of 8 s, 4 a minute (half the fixes), 5 Hz. The structure function
     # finds a correlated part; with it as states the white variance factor collapses (the states
     # absorb the bursts, whose robust weights stay at ~0.7) and the error is 5.74 m; the check
-    # on that factor keeps the white model, whose robust weights reject the bursts: 2.03 m
+    # on that factor keeps the white model, whose robust weights reject the bursts: 2.03 m, with
+    # the sigmas of the adjustment with the states (2D NEES 1.1; 71 with its own)
     import tmmkit.fusion.batch as batch
 
     spec = dict(duration=180, gnss_rate=5, gnss_white=2.0, gnss_correlated=3.0, gnss_tau=5.0,
                 bursts_per_min=4, burst_size=30.0, burst_length=8.0, seed=31)
-    d, r, rmse, _ = _run(tmp_path, **spec)
+    d, r, rmse, nees = _run(tmp_path, **spec)
     te, tn = d.truth_at(d.gnss_t)
     burst = np.hypot(d.gnss_e - te, d.gnss_n - tn) > 15.0
     st = r.extras["fix_error_structure"]
@@ -86,6 +87,8 @@ def test_bursty_nlos_errors_keep_the_white_model(tmp_path, monkeypatch):
     assert burst.mean() > 0.3  # 0.50
     assert np.mean(r.weights[burst]) < 0.05  # 0.00: rejected
     assert rmse < 0.1 * d.gnss_rmse()  # 2.03 m against 27.6 m
+    assert r.extras["sigmas_from_states"] and r.variance_inflation() == 1.0
+    assert 0.5 < nees < 3.5  # 1.12
     monkeypatch.setattr(batch, "WHITE_FACTOR_MIN", 0.0)  # the states kept, as before the check
     _, r_gm, rmse_gm, _ = _run(tmp_path / "gm", **spec)
     assert r_gm.correlated_states

@@ -31,8 +31,8 @@ and kept only if that adjustment confirms the structure function's white part (i
 factor c_fix >= WHITE_FACTOR_MIN). Where the fix errors are not white + Gauss-Markov (urban NLOS:
 bursty, heavy-tailed, not zero-mean), the states absorb the bursts, the robust weights on the
 white residual no longer see them, the alternation of those weights with the variance components
-drives c_fix to collapse, and the white model with its robust weights is kept; its formal sigmas
-are then too small at a high fix rate.
+drives c_fix to collapse, and the white model with its robust weights is kept, with the sigmas
+of the adjustment with the states (:func:`_sigmas_from`; its own take the fixes as independent).
 
 Solved by Gauss-Newton on block-tridiagonal normal equations with a border of two
 (:class:`tmmkit.fusion.graph.BorderedBanded`), like the tight adjustment.
@@ -154,6 +154,7 @@ class BatchResult:
             "redundancy": self.redundancy,
             "share_downweighted": float(np.mean(self.weights < 0.5)),
             "correlated_states": self.correlated_states,
+            "sigmas_from_correlated_states": bool(self.extras.get("sigmas_from_states")),
             "variance_inflation": self.variance_inflation(),
             "fix_error_structure": {
                 k: v for k, v in (self.extras.get("fix_error_structure") or {}).items()
@@ -165,7 +166,11 @@ class BatchResult:
     def variance_inflation(self) -> float:
         """The AR(1) variance factor of the standardised fix residuals (outliers left out):
         how much the solution's own variances understate its error if its residuals are
-        correlated (:func:`tmmkit.fusion.consistency.variance_inflation`)."""
+        correlated (:func:`tmmkit.fusion.consistency.variance_inflation`); 1 where the sigmas
+        are those of the adjustment with the correlated states (:func:`_sigmas_from`), which
+        carry the correlation already."""
+        if self.extras.get("sigmas_from_states"):
+            return 1.0
         r = np.where((self.weights >= 0.5)[:, None], self.residuals, np.nan)
         return variance_inflation(lag1_correlation(r))
 
@@ -377,7 +382,7 @@ def batch_adjustment(
     c = dict.fromkeys(GROUPS, 1.0)
     x, c, wf, it, converged, redundancy = _adjust(g, x, c, np.ones(g.E), cfg)
     it += it0
-    structure = None
+    structure = with_states = None
     if cfg.correlated and cov_v.sum() >= 10:
         structure = fix_error_structure(g, x, wf)
         if structure["significant"]:
@@ -396,9 +401,30 @@ def batch_adjustment(
             structure["consistent"] = bool(c2["fixes"] >= WHITE_FACTOR_MIN)
             if structure["consistent"]:
                 g, x, c, wf, converged, redundancy = g2, x2, c2, wf2, conv2, red2
+            else:
+                with_states = _result(g2, x2, wf2, c2, red2, fixes, it, conv2)
     res = _result(g, x, wf, c, redundancy, fixes, it, converged)
     res.extras["fix_error_structure"] = structure
+    if with_states is not None:
+        _sigmas_from(res, with_states)
     return res
+
+
+def _sigmas_from(res: BatchResult, with_states: BatchResult) -> None:
+    """Give the white model's result ``res`` the sigmas of the adjustment with the correlated
+    states (positions, headings, scale, bias), where the check left the states out.
+
+    The white model's own covariance takes the fix errors as independent; the structure function
+    found them correlated. Under that error model the adjustment with the states is the best
+    linear unbiased estimate (Gauss-Markov theorem), so no estimate from the same data -- the
+    white model's included -- has a smaller covariance: its covariance is the less optimistic
+    one (Berlin: mean 2D NEES of the white trajectory 1.3 with it, 189 with its own; the bursty
+    drives of docs/fusion.md: 0.2-4.5, one 22, against 52-865)."""
+    tr, ts = res.trajectory, with_states.trajectory
+    tr.sigma_e, tr.sigma_n = ts.sigma_e.copy(), ts.sigma_n.copy()
+    tr.attrs["heading_std"] = ts.attrs["heading_std"].copy()
+    res.scale_std, res.bias_std = with_states.scale_std, with_states.bias_std
+    res.extras["sigmas_from_states"] = True
 
 
 def _adjust(g: _Graph, x, c, wf, cfg) -> tuple:
