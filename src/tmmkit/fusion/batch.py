@@ -25,8 +25,14 @@ Robustness: the fixes are reweighted by their whitened 2D residual d_k (chi with
 freedom for a good fix): Huber's weight with k = sqrt(chi2_2(0.95)) = 2.448, then, in a second
 stage, fixes with d_k > sqrt(chi2_2(1 - REJECT_ALPHA)) get weight 0 (multipath, jumps).
 
-Known limit: time-correlated fix errors (a receiver's own filter) are treated as white, so at a
-high fix rate the formal sigmas are too small (the trajectory itself is not biased by it).
+Time-correlated fix errors (a receiver's own filter, NLOS): where :func:`fix_error_structure`
+finds a significant first-order Gauss-Markov part, the adjustment is repeated with it as states,
+and kept only if that adjustment confirms the structure function's white part (its Helmert
+factor c_fix >= WHITE_FACTOR_MIN). Where the fix errors are not white + Gauss-Markov (urban NLOS:
+bursty, heavy-tailed, not zero-mean), the states absorb the bursts, the robust weights on the
+white residual no longer see them, the alternation of those weights with the variance components
+drives c_fix to collapse, and the white model with its robust weights is kept, with the sigmas
+of the adjustment with the states (:func:`_sigmas_from`; its own take the fixes as independent).
 
 Solved by Gauss-Newton on block-tridiagonal normal equations with a border of two
 (:class:`tmmkit.fusion.graph.BorderedBanded`), like the tight adjustment.
@@ -148,24 +154,33 @@ class BatchResult:
             "redundancy": self.redundancy,
             "share_downweighted": float(np.mean(self.weights < 0.5)),
             "correlated_states": self.correlated_states,
+            "sigmas_from_correlated_states": bool(self.extras.get("sigmas_from_states")),
             "variance_inflation": self.variance_inflation(),
             "fix_error_structure": {
                 k: v for k, v in (self.extras.get("fix_error_structure") or {}).items()
-                if k in ("sigma_white", "sigma_correlated", "tau", "significant")
+                if k in ("sigma_white", "sigma_correlated", "tau", "significant",
+                         "white_factor", "consistent")
             },
         }
 
     def variance_inflation(self) -> float:
         """The AR(1) variance factor of the standardised fix residuals (outliers left out):
         how much the solution's own variances understate its error if its residuals are
-        correlated (:func:`tmmkit.fusion.consistency.variance_inflation`)."""
+        correlated (:func:`tmmkit.fusion.consistency.variance_inflation`); 1 where the sigmas
+        are those of the adjustment with the correlated states (:func:`_sigmas_from`), which
+        carry the correlation already."""
+        if self.extras.get("sigmas_from_states"):
+            return 1.0
         r = np.where((self.weights >= 0.5)[:, None], self.residuals, np.nan)
         return variance_inflation(lag1_correlation(r))
 
     @property
     def correlated_states(self) -> bool:
-        """Whether the fixes' time-correlated error was carried as Gauss-Markov states."""
-        return bool((self.extras.get("fix_error_structure") or {}).get("significant"))
+        """Whether the fixes' time-correlated error was carried as Gauss-Markov states: found
+        significant by the structure function and confirmed by the adjustment with the states
+        (its white variance factor at least :data:`WHITE_FACTOR_MIN`)."""
+        st = self.extras.get("fix_error_structure") or {}
+        return bool(st.get("significant") and st.get("consistent"))
 
 
 class _Graph:
@@ -268,6 +283,15 @@ class _Graph:
         return r / (c["fixes"] * self.sig_fix)
 
 
+WHITE_FACTOR_MIN = 0.5
+"""Smallest variance factor c_fix of the white part with the Gauss-Markov states at which they
+are kept. The structure function measured sigma_w, so the states' adjustment should find
+c_fix ~ 1; a collapse (the states absorb the white part too: the two parts are not separated,
+the data are not a white + first-order Gauss-Markov error) falls back to the white model. Chosen
+on the 16 cells of the quick guarantee grid (c_fix 0.92-1.02 in the 15 that find the states),
+the Berlin drive (0.087) and the bursty NLOS-like drive of tests/fusion/test_batch.py (0.001;
+docs/fusion.md)."""
+
 START_WINDOW = 10.0
 """[m] half-length of the along-track window of the start headings (plus 3 fix sigmas)."""
 START_ODOMETER_FACTOR = 30.0
@@ -323,6 +347,10 @@ def batch_adjustment(
     else:
         D = W = np.zeros(t.size - 1)
         cov_v = cov_w = np.zeros(t.size - 1, dtype=bool)
+    if not cov_w.any():
+        # no yaw rate: the bias is not observable, and a start value from elsewhere (a dead-
+        # reckoning calibration without a yaw rate) would turn every heading by bias0 T
+        bias0 = 0.0
     if start is not None:
         if start.heading is None:
             raise InputError("batch adjustment: the start trajectory needs a heading")
@@ -354,7 +382,7 @@ def batch_adjustment(
     c = dict.fromkeys(GROUPS, 1.0)
     x, c, wf, it, converged, redundancy = _adjust(g, x, c, np.ones(g.E), cfg)
     it += it0
-    structure = None
+    structure = with_states = None
     if cfg.correlated and cov_v.sum() >= 10:
         structure = fix_error_structure(g, x, wf)
         if structure["significant"]:
@@ -367,11 +395,36 @@ def batch_adjustment(
                 x2[g2.col(j)] = x[g.col(j)]
             x2[g2.iscale], x2[g2.ibias] = x[g.iscale], x[g.ibias]
             c2 = {**c, "fixes": 1.0, "correlated": 1.0}
-            x, c, wf, it2, converged, redundancy = _adjust(g2, x2, c2, wf, cfg)
-            g, it = g2, it + it2
+            x2, c2, wf2, it2, conv2, red2 = _adjust(g2, x2, c2, wf, cfg)
+            it += it2
+            structure["white_factor"] = float(c2["fixes"])
+            structure["consistent"] = bool(c2["fixes"] >= WHITE_FACTOR_MIN)
+            if structure["consistent"]:
+                g, x, c, wf, converged, redundancy = g2, x2, c2, wf2, conv2, red2
+            else:
+                with_states = _result(g2, x2, wf2, c2, red2, fixes, it, conv2)
     res = _result(g, x, wf, c, redundancy, fixes, it, converged)
     res.extras["fix_error_structure"] = structure
+    if with_states is not None:
+        _sigmas_from(res, with_states)
     return res
+
+
+def _sigmas_from(res: BatchResult, with_states: BatchResult) -> None:
+    """Give the white model's result ``res`` the sigmas of the adjustment with the correlated
+    states (positions, headings, scale, bias), where the check left the states out.
+
+    The white model's own covariance takes the fix errors as independent; the structure function
+    found them correlated. Under that error model the adjustment with the states is the best
+    linear unbiased estimate (Gauss-Markov theorem), so no estimate from the same data -- the
+    white model's included -- has a smaller covariance: its covariance is the less optimistic
+    one (Berlin: mean 2D NEES of the white trajectory 1.3 with it, 189 with its own; the bursty
+    drives of docs/fusion.md: 0.2-4.5, one 22, against 52-865)."""
+    tr, ts = res.trajectory, with_states.trajectory
+    tr.sigma_e, tr.sigma_n = ts.sigma_e.copy(), ts.sigma_n.copy()
+    tr.attrs["heading_std"] = ts.attrs["heading_std"].copy()
+    res.scale_std, res.bias_std = with_states.scale_std, with_states.bias_std
+    res.extras["sigmas_from_states"] = True
 
 
 def _adjust(g: _Graph, x, c, wf, cfg) -> tuple:
