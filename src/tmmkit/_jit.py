@@ -33,7 +33,7 @@ COMPILE_NOTE = (
 )
 """The line printed before the first compilation in a process (see :func:`announce_compilation`)."""
 
-_FIRST_USE_SECONDS = "20-40"
+_FIRST_USE_SECONDS = "10-30"
 """What a command's first compilation costs on a 2-core machine (docs/filters.md)."""
 
 

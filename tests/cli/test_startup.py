@@ -39,6 +39,18 @@ def test_robust_does_not_import_sklearn():
     assert "sklearn" not in loaded_after("import tmmkit.photo.cleaning")
 
 
+def test_photo_relor_imports_no_numba_or_scipy_stats():
+    """A plain ``photo relor`` (scripts call it per pair) needs numpy and scipy.linalg only: the
+    robust engines import numba, scipy.stats, scipy.special and scipy.optimize when used."""
+    mods = loaded_after("import tmmkit.cli.photo, tmmkit.photo.cleaning")
+    assert "numba" not in mods
+    probe = ("import tmmkit.cli.photo, tmmkit.photo.cleaning, sys\n"
+             "print(sorted(m for m in sys.modules if m.startswith(('scipy.stats', "
+             "'scipy.optimize', 'scipy.special'))))")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
 def test_short_help_of_every_command_is_its_own():
     """COMMANDS' short helps (shown by --help without loading) are the commands' docstrings."""
     ctx = click.Context(cli)

@@ -443,7 +443,7 @@ def _adjust(g: _Graph, x, c, wf, cfg) -> tuple:
             x, n_it, converged = _gauss_newton(g, x, wf, c, cfg)
             it += n_it
             J, fw, groups = g.linearise(x, wf, c)
-            solver = BorderedBanded((J.T @ J).tocsr(), g.q, 2)
+            solver = BorderedBanded((J.T @ J).tocsr(), g.q, 2, "batch adjustment")
             r = 1.0 - solver.leverages(J)
             change = 0.0
             for name in names:
@@ -562,7 +562,7 @@ def fix_error_structure(g: _Graph, x: np.ndarray, wf: np.ndarray) -> dict:
 def _gauss_newton(g: _Graph, x, wf, c, cfg) -> tuple[np.ndarray, int, bool]:
     for k in range(1, cfg.max_iter + 1):
         J, fw, _ = g.linearise(x, wf, c)
-        dx = BorderedBanded((J.T @ J).tocsr(), g.q, 2).solve(-(J.T @ fw))
+        dx = BorderedBanded((J.T @ J).tocsr(), g.q, 2, "batch adjustment").solve(-(J.T @ fw))
         if not np.isfinite(dx).all():
             raise NumericalError("batch adjustment: the normal equations gave a non-finite step")
         x = x + dx
@@ -574,7 +574,7 @@ def _gauss_newton(g: _Graph, x, wf, c, cfg) -> tuple[np.ndarray, int, bool]:
 
 def _result(g: _Graph, x, wf, c, redundancy, fixes: Trajectory, it, converged) -> BatchResult:
     J, _, _ = g.linearise(x, wf, c)
-    solver = BorderedBanded((J.T @ J).tocsr(), g.q, 2)
+    solver = BorderedBanded((J.T @ J).tocsr(), g.q, 2, "batch adjustment")
     cov = solver.block_covariances([0, 1, 2])
     border = solver.Sinv
     th = x[g.col(2)]

@@ -133,13 +133,13 @@ class BorderedBanded:
     with a border of g global unknowns. A = N[:m, :m] by banded Cholesky (LAPACK pbtrf, half
     bandwidth 2q - 1), the border by its Schur complement S = C - B' A^-1 B."""
 
-    def __init__(self, N: sp.spmatrix, q: int, g: int):
+    def __init__(self, N: sp.spmatrix, q: int, g: int, name: str = "adjustment"):
         m = N.shape[0] - g
         self.q, self.m = q, m
         kd = 2 * q - 1
         coo = sp.triu(N[:m, :m]).tocoo()
         if np.any(coo.col - coo.row > kd):
-            raise NumericalError("tight adjustment: normal matrix wider than its band")
+            raise NumericalError(f"{name}: normal matrix wider than its band")
         ab = np.zeros((kd + 1, m))
         ab[kd + coo.row - coo.col, coo.col] = coo.data
         self.A = N[:m, :m].tocsr()
@@ -147,8 +147,8 @@ class BorderedBanded:
             self.cb = cholesky_banded(ab)
         except np.linalg.LinAlgError:
             raise NumericalError(
-                "tight adjustment: normal matrix not positive definite (an epoch or a clock "
-                "that no pseudorange, odometer interval or prior determines)"
+                f"{name}: normal matrix not positive definite (an epoch, a clock or a "
+                "calibration unknown that no observation or prior determines)"
             ) from None
         self.B = N[:m, m:].toarray()
         self.Y = cho_solve_banded((self.cb, False), self.B)

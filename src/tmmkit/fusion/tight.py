@@ -310,7 +310,7 @@ def tight_adjustment(
         for _ in range(cfg.max_iter):
             it += 1
             J, fw, _ = g.linearise(x, wf, *sig_cal, shift)
-            dx = BorderedBanded((J.T @ J).tocsr(), L.q, 2).solve(-(J.T @ fw))
+            dx = BorderedBanded((J.T @ J).tocsr(), L.q, 2, "tight adjustment").solve(-(J.T @ fw))
             if not np.isfinite(dx).all():
                 raise NumericalError(
                     "tight adjustment: the normal equations gave a non-finite step"
@@ -342,7 +342,7 @@ def _result(g, x, wf, shift, mix, cfg, start, frame, scale, it, converged, trace
     """Covariances and the result of the adjusted unknowns ``x``."""
     L, ep, t = g.layout, g.ep, g.ep.t
     J, fw, f = g.linearise(x, wf, cfg.sigma_scale, cfg.sigma_bias, shift)
-    solver = BorderedBanded((J.T @ J).tocsr(), L.q, 2)
+    solver = BorderedBanded((J.T @ J).tocsr(), L.q, 2, "tight adjustment")
     sigma0 = float(np.sqrt(max(fw @ fw, 0.0) / max(J.shape[0] - L.n, 1)))
     s0f = max(sigma0, 1.0) ** 2
     cov_en = solver.block_covariances([0, 1]) * s0f

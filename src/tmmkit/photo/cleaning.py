@@ -57,11 +57,9 @@ from tmmkit.photo.relor import (
     params_from_relative,
     relative_orientation,
 )
-from tmmkit.robust.forward_search import forward_search
 from tmmkit.robust.hooks import ModelHooks
 from tmmkit.robust.lxs import trimmed_criterion
 from tmmkit.robust.norms import Bisquare
-from tmmkit.robust.ransac import ransac
 from tmmkit.robust.s_mm import C_MM
 from tmmkit.robust.scale import lms_scale, mad0
 
@@ -362,6 +360,10 @@ def clean_tiepoints(
     if stage is None:
         inl = lms_in
     else:
+        # imported when used: numba and the Forward Search kernels (~0.25 s of a plain relor)
+        from tmmkit.robust.forward_search import forward_search
+        from tmmkit.robust.ransac import ransac
+
         p_ref = parametrisation_for("asymmetric", "auto", b_ref, 1.0)
         x_ref = params_from_relative(p_ref, R_ref, b_ref)
         hooks = coplanarity_hooks(l, c, sig, p_ref, x_ref, scale=ws)

@@ -28,7 +28,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import special, stats
 
 QUANTILES = (0.01, 0.5, 0.99, 0.999, 0.9999, 0.99999)
 """The quantiles (as probabilities) of the envelopes reported by the Forward Search."""
@@ -40,6 +39,8 @@ def init_default(N: int, p: int) -> int:
 
 
 def _consistency(m: np.ndarray, N: int) -> np.ndarray:
+    from scipy import special  # imported when used (the command line's start-up)
+
     a = special.ndtri(0.5 * (1.0 + m / N))
     return 1.0 - 2.0 * (N / m) * a * np.exp(-0.5 * a * a) / np.sqrt(2.0 * np.pi)
 
@@ -50,6 +51,8 @@ def mdr_envelopes(N: int, p: int, init: int, probs) -> np.ndarray:
     q = (m + 1) / (m + 1 + (N - m) f) with f the F quantile is the gamma-quantile of
     Beta(m + 1, N - m) (the (m + 1)-th of N uniform order statistics), computed as such.
     """
+    from scipy import special  # imported when used (the command line's start-up)
+
     probs = np.atleast_1d(np.asarray(probs, dtype=float))
     m = np.arange(init, N, dtype=float)[:, None]
     q = special.betaincinv(m + 1.0, N - m, probs[None, :])
@@ -64,6 +67,8 @@ def mdr_levels(r: np.ndarray, N, p: int, m: np.ndarray) -> np.ndarray:
     Student t c.d.f. with m - p d.o.f. — monotone, and cheaper than the quantiles. ``N`` may be
     an array (one sample size per element).
     """
+    from scipy import special  # imported when used (the command line's start-up)
+
     m = np.asarray(m, dtype=float)
     N = np.asarray(N, dtype=float)
     u = 2.0 * special.stdtr(m - p, np.asarray(r) * np.sqrt(_consistency(m, N))) - 1.0
@@ -243,6 +248,8 @@ def fsr_signal(
 
 def t_signal(mdr: np.ndarray, N: int, p: int, init: int, prob: float = 0.999) -> FSRSignal:
     """The thesis's rule: first m with r_min(m) > t_prob(m - p - 1 d.o.f.); clean subset = m."""
+    from scipy import stats  # imported when used (the command line's start-up)
+
     m = np.arange(init, N)
     dof = m - p - 1
     thr = np.where(dof > 0, stats.t.ppf(prob, np.maximum(dof, 1)), np.inf)

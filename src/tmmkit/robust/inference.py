@@ -52,7 +52,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
 
 from tmmkit.errors import InputError
 from tmmkit.robust.norms import Bisquare, Norm
@@ -306,6 +305,8 @@ def rank_tau_star(e: np.ndarray, rank: int, conf: float = 0.95) -> float:
     k = floor(m/2 - sqrt(m) z / 2 - 1/2), z = Phi^-1((1 + conf)/2)."""
     z = np.sort(np.asarray(e, dtype=float))
     m = z.size
+    from scipy import stats  # imported when used: ~0.9 s (the command line's start-up)
+
     zc = float(stats.norm.ppf((1.0 + conf) / 2.0))
     k = max(math.floor(m / 2 - math.sqrt(m) * zc / 2 - 0.5), 0)
     df = math.sqrt(m) / math.sqrt(m - rank - 1)
@@ -350,6 +351,8 @@ def confidence_intervals(
     """(n, 2) two-sided intervals x +- q se at ``level``: Student t with ``df``, or normal."""
     if not 0 < level < 1:
         raise InputError(f"confidence level must be in (0, 1), got {level!r}")
+    from scipy import stats  # imported when used: ~0.9 s (the command line's start-up)
+
     q = stats.t.ppf(0.5 + level / 2, df) if df else stats.norm.ppf(0.5 + level / 2)
     se = standard_errors(cov)
     return np.column_stack([params - q * se, params + q * se])

@@ -66,7 +66,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import stats
 
 from tmmkit.adjustment.gauss_markov import check_design, wls
 from tmmkit.errors import InputError, SingularMatrixError
@@ -672,6 +671,8 @@ def lts_raw_scale(objective: float, h: int, m: int) -> float:
     consistency factor for the normal, without its small-sample correction)."""
     if h >= m:  # every observation kept: q = inf, q phi(q) -> 0, c -> 1 (least squares)
         return float(np.sqrt(objective / h))
+    from scipy import stats  # imported when used (the command line's start-up)
+
     q = stats.norm.ppf((h + m) / (2.0 * m))
     c = 1.0 - 2.0 * (m / h) * q * stats.norm.pdf(q)
     return float(np.sqrt(objective / h / c))

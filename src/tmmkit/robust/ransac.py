@@ -41,7 +41,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import stats
 
 from tmmkit.adjustment.gauss_markov import check_design, wls
 from tmmkit.errors import InputError, SingularMatrixError
@@ -151,6 +150,8 @@ def ransac(
         scale = lms_scale(yw - Aw @ raw, n) if raw is not None else 1.0
         if distance == "orthogonal" and raw is not None:
             scale /= math.sqrt(1.0 + raw[1] ** 2)
+    from scipy import stats  # imported when used (the command line's start-up)
+
     tq = float(stats.t.ppf(0.5 * (1.0 + prob), m - n))
     if threshold is None:
         threshold = tq if distance == "mahalanobis" else tq * scale

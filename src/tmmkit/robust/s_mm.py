@@ -38,7 +38,6 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
-from scipy.optimize import brentq
 
 from tmmkit.adjustment.gauss_markov import solve_normal, wls
 from tmmkit.errors import InputError, SingularMatrixError
@@ -106,6 +105,8 @@ def m_scale(
             return 0.0
     if lo == hi:
         return hi
+    from scipy.optimize import brentq  # imported when used (the command line's start-up)
+
     return float(brentq(f, lo, hi, xtol=1e-15 * hi, rtol=4 * np.finfo(float).eps, maxiter=500))
 
 
