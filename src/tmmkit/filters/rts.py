@@ -9,16 +9,23 @@ cross-covariance for the UKF), the gain is B_k = C_{k+1} P_{k+1|k}^-1 and
 For the EKF this is eq 32-34 exactly (B = P F' P_pred^-1); for the UKF it is the unscented RTS
 smoother (URTS). The per-step Q and the true predicted mean of each step are used (FilterPy's
 UKF smoother uses one Q; its KF smoother re-predicts with F x). Heading differences are wrapped.
-All gains are computed in one batched solve.
+All gains are computed in one batched solve (numpy); the backward recursion itself is one
+compiled loop (:func:`rts_steps`, numba: about 1 s to compile on first use, cached).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from tmmkit._jit import jit
 from tmmkit.errors import InputError, NumericalError
 from tmmkit.filters.result import FilterResult
-from tmmkit.motion.angles import wrap, wrap_float
+from tmmkit.motion.angles import wrap
+
+_TWO_PI = 2.0 * math.pi
+_INV_TWO_PI = 1.0 / _TWO_PI
 
 
 def _gains(P_pred: np.ndarray, cross: np.ndarray) -> np.ndarray:
@@ -29,42 +36,78 @@ def _gains(P_pred: np.ndarray, cross: np.ndarray) -> np.ndarray:
         raise NumericalError("smoother: a predicted covariance is singular") from None
 
 
-def _step(x, P, B, x_pred_next, P_pred_next, x_next, P_next, heading: list[int]):
-    """One RTS step (module docstring): (x_k|N, P_k|N) from the step's filtered state, gain and
-    the next event's prediction and smoothed state; the heading difference wrapped as one float
-    (:func:`tmmkit.motion.angles.wrap_float`)."""
-    d = x_next - x_pred_next
-    for i in heading:
-        d[i] = wrap_float(float(d[i]))
-    Pk = P + B @ (P_next - P_pred_next) @ B.T
-    return x + B @ d, 0.5 * (Pk + Pk.T)
+@jit
+def rts_steps(x, P, x_pred_next, P_pred_next, B, heading, x_next, P_next, xs, Ps):
+    """The RTS steps (module docstring) k = L-1 .. 0 of L events, in place into ``xs``, ``Ps``
+    (L, n) / (L, n, n): step k takes the filtered ``x[k]``, ``P[k]``, the gain ``B[k]`` and the
+    prediction ``x_pred_next[k]``, ``P_pred_next[k]`` of the event after k, whose smoothed state
+    is (``x_next``, ``P_next``) for k = L-1 and (``xs[k+1]``, ``Ps[k+1]``) otherwise. The
+    heading differences (state indices ``heading``) are wrapped to [-pi, pi) with the operations
+    of :func:`tmmkit.motion.angles.wrap`; P_k|N is symmetrised as 0.5 (P + P'). Products are
+    plain sums in index order (numpy's BLAS sums in its own order: equal to rounding)."""
+    L, n = x.shape
+    d = np.empty(n)
+    D = np.empty((n, n))
+    M = np.empty((n, n))
+    for k in range(L - 1, -1, -1):
+        xn = x_next if k == L - 1 else xs[k + 1]
+        Pn = P_next if k == L - 1 else Ps[k + 1]
+        for i in range(n):
+            d[i] = xn[i] - x_pred_next[k, i]
+            for j in range(n):
+                D[i, j] = Pn[i, j] - P_pred_next[k, i, j]
+        for i in heading:
+            a = d[i]
+            d[i] = a - _TWO_PI * math.floor((a + math.pi) * _INV_TWO_PI)
+        for i in range(n):  # M = B_k (P_k+1|N - P_k+1|k)
+            for j in range(n):
+                s = 0.0
+                for m in range(n):
+                    s += B[k, i, m] * D[m, j]
+                M[i, j] = s
+        for i in range(n):  # D = P_k|k + M B_k'
+            for j in range(n):
+                s = 0.0
+                for m in range(n):
+                    s += M[i, m] * B[k, j, m]
+                D[i, j] = P[k, i, j] + s
+        for i in range(n):
+            Ps[k, i, i] = D[i, i]
+            for j in range(i):
+                v = 0.5 * (D[i, j] + D[j, i])
+                Ps[k, i, j] = v
+                Ps[k, j, i] = v
+        for i in range(n):
+            s = 0.0
+            for m in range(n):
+                s += B[k, i, m] * d[m]
+            xs[k, i] = x[k, i] + s
 
 
 def rts_backward(x, P, x_pred, P_pred, cross, angle, after=None) -> tuple[np.ndarray, np.ndarray]:
-    """The RTS recursion (module docstring) over events 0..K-1 of one run or window; returns
-    (x_smooth, P_smooth), headings wrapped at the state indices ``angle``.
+    """The RTS recursion (module docstring, :func:`rts_steps`) over events 0..K-1 of one run or
+    window; returns (x_smooth, P_smooth), headings wrapped at the state indices ``angle``.
 
     ``after``: (x_k+1|N, P_k+1|N, x_k+1|k, P_k+1|k, C_k+1) of the event following the last one
     (the first event of the next window, :mod:`tmmkit.filters.windowed`); None: the last event
     is its own smoothed state (the end of the drive)."""
+    c = np.ascontiguousarray
+    x, P, x_pred, P_pred = c(x, float), c(P, float), c(x_pred, float), c(P_pred, float)
     K = x.shape[0]
     xs = x.copy()
     Ps = P.copy()
-    xp, Pp = x_pred[1:], P_pred[1:]
-    B = _gains(Pp, cross[1:])
-    heading = [int(i) for i in angle]
-    if after is None:
-        x_next, P_next = xs[K - 1], Ps[K - 1]
-    else:  # the last event's step, with the next window's first event
-        xs_n, Ps_n, xp_n, Pp_n, C_n = after
-        B_n = _gains(Pp_n[None], C_n[None])[0]
-        xs[K - 1], Ps[K - 1] = _step(x[K - 1], P[K - 1], B_n, xp_n, Pp_n, xs_n, Ps_n, heading)
-        x_next, P_next = xs[K - 1], Ps[K - 1]
-    for k in range(K - 2, -1, -1):
-        xs[k], Ps[k] = _step(x[k], P[k], B[k], xp[k], Pp[k], x_next, P_next, heading)
-        x_next, P_next = xs[k], Ps[k]
-    if angle.size:
-        xs[:, angle] = wrap(xs[:, angle])
+    heading = np.asarray(angle, dtype=np.int64)
+    if after is not None:  # the last event's step, with the next window's first event
+        xs_n, Ps_n, xp_n, Pp_n, C_n = (c(v, float) for v in after)
+        B_n = _gains(Pp_n[None], C_n[None])
+        rts_steps(x[K - 1:], P[K - 1:], xp_n[None], Pp_n[None], B_n, heading, xs_n, Ps_n,
+                  xs[K - 1:], Ps[K - 1:])
+    if K > 1:
+        B = c(_gains(P_pred[1:], cross[1:]))
+        rts_steps(x[:K - 1], P[:K - 1], x_pred[1:], P_pred[1:], B, heading, xs[K - 1],
+                  Ps[K - 1], xs[:K - 1], Ps[:K - 1])
+    if heading.size:
+        xs[:, heading] = wrap(xs[:, heading])
     return xs, Ps
 
 
