@@ -108,3 +108,35 @@ def test_failed_write_leaves_nothing(tmp_path):
     with pytest.raises(InputError, match="layer name"):
         write_all(tmp_path, {"bad name": layers["reference"]})
     assert list(tmp_path.iterdir()) == []
+
+
+def test_wkb_points_are_shapelys_bytes():
+    import shapely
+
+    from tmmkit.io.gis import wkb_points
+
+    rng = np.random.default_rng(11)
+    x, y = rng.uniform(-180, 180, 500), rng.uniform(-90, 90, 500)
+    x[3], y[5], x[7], y[7], x[9] = np.nan, np.nan, np.nan, np.nan, -0.0
+    ours = wkb_points(x, y)
+    theirs = shapely.to_wkb(shapely.points(x, y), byte_order=1)
+    assert ours.dtype == object and all(len(b) == 21 for b in ours)
+    assert list(ours) == list(theirs)
+
+
+def test_formatted_blanks_only_the_non_finite_numbers():
+    """Row-wise replacement of nan / inf equals the regular expression over the whole text."""
+    from tmmkit.io.gis import _NONFINITE, _formatted
+
+    rng = np.random.default_rng(12)
+    a, b = rng.normal(size=200), rng.normal(size=200) * 1e3
+    a[[4, 50, 51]] = [np.nan, np.inf, -np.inf]
+    b[[0, 50, 199]] = np.nan
+    cols = {"a": a, "b": b}
+    for tmpl, blank in (("%.4f,%.6f\r\n", ""), ('{"a":%r,"b":%r}\x00', "null"),
+                        ("<v>%.10g</v><w>%.10g</w>\n", "")):
+        text = _formatted(tmpl, cols, blank)
+        whole = _NONFINITE.sub(blank, "".join(tmpl % (p, q) for p, q in zip(a.tolist(), b.tolist(), strict=True)))
+        assert text == whole
+        if tmpl[0] != "%":  # a number at the start of a row has no delimiter before it
+            assert "nan" not in text and "inf" not in text

@@ -103,6 +103,20 @@ def _line_lonlat(tr: Trajectory, tolerance: float = 0.0) -> tuple[np.ndarray, np
     return lon, lat
 
 
+_WKB_POINT = np.dtype([("order", "u1"), ("type", "<u4"), ("x", "<f8"), ("y", "<f8")])
+"""A 2D point in well-known binary: byte order 1 (little-endian), geometry type 1, x, y (21
+bytes, unpadded)."""
+
+
+def wkb_points(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """The WKB of the points (x, y) (object array of 21-byte ``bytes``): the bytes of
+    ``shapely.to_wkb(shapely.points(x, y))`` on a little-endian machine (NaN coordinates as
+    well), built by numpy without a geometry object per point (about 10 x cheaper)."""
+    rec = np.empty(np.shape(x), dtype=_WKB_POINT)
+    rec["order"], rec["type"], rec["x"], rec["y"] = 1, 1, x, y
+    return np.array(rec.view("V21").tolist(), dtype=object)
+
+
 def write_geopackage(path: str | os.PathLike[str], layers: dict[str, Trajectory],
                      errors: dict[str, np.ndarray] | None = None) -> Path:
     """``path`` (e.g. ``trajectory.gpkg``) with ``<name>_points`` and ``<name>_line`` layers;
@@ -119,9 +133,8 @@ def write_geopackage(path: str | os.PathLike[str], layers: dict[str, Trajectory]
         tmp.unlink()
         for name, tr in layers.items():
             for j, cols in enumerate(_chunks(tr, errors.get(name), GPKG_CHUNK)):
-                pts = shapely.to_wkb(shapely.points(cols["lon"], cols["lat"]))
-                write(tmp, pts, list(cols.values()), list(cols.keys()), layer=f"{name}_points",
-                      driver="GPKG", geometry_type="Point", crs="EPSG:4326", append=j > 0)
+                write(tmp, wkb_points(cols["lon"], cols["lat"]), list(cols.values()),
+                      list(cols.keys()), layer=f"{name}_points", driver="GPKG", geometry_type="Point", crs="EPSG:4326", append=j > 0)
             line = _line_geometry(*_line_lonlat(tr))
             fields, data = _line_fields(name, tr, errors.get(name))
             write(tmp, shapely.to_wkb(np.array([line], dtype=object)), data, fields,
@@ -158,9 +171,13 @@ _NONFINITE = re.compile(r"(?<=[>:,\[])-?(?:nan|inf)(?=[<,}\]\r])")
 
 def _formatted(template: str, cols: dict[str, np.ndarray], blank: str) -> str:
     """The rows of ``cols`` through the %-``template`` (one row per line), with the non-finite
-    numbers replaced by ``blank``."""
-    table = np.column_stack(list(cols.values())).tolist()
-    return _NONFINITE.sub(blank, "".join(template % tuple(row) for row in table))
+    numbers replaced by ``blank``: :data:`_NONFINITE` is applied to the rows holding one only
+    (a finite number never formats as nan or inf, and no match spans two rows)."""
+    table = np.column_stack(list(cols.values()))
+    rows = [template % tuple(row) for row in table.tolist()]
+    for i in np.flatnonzero(~np.isfinite(table).all(axis=1)).tolist():
+        rows[i] = _NONFINITE.sub(blank, rows[i])
+    return "".join(rows)
 
 
 def write_kml(path: str | os.PathLike[str], layers: dict[str, Trajectory],
