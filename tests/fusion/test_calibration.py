@@ -12,6 +12,7 @@ from tmmkit.fusion.calibration import (
     OdometerCorrection,
     _dead_reckoning_jacobian,
     calibrate_by_dead_reckoning,
+    cumulative_trapezoid,
     dead_reckoning,
 )
 from tmmkit.fusion.config import make_config
@@ -101,3 +102,13 @@ def test_berlin_drive(shared_data):
     assert_same(ours, scipy_reference(*args, **kw))
     # the yaw-rate bias of this drive's odometry (truth-fitted dead reckoning: 9.9e-4 rad/s)
     assert ours.yaw_rate_bias == pytest.approx(9.9e-4, abs=1.5e-4)
+
+
+def test_cumulative_trapezoid_is_scipys_to_the_bit():
+    from scipy.integrate import cumulative_trapezoid as scipy_cumtrapz
+
+    rng = np.random.default_rng(21)
+    t = np.cumsum(rng.uniform(0.001, 0.05, 5000))
+    for y in (rng.normal(size=5000) * 1e3, np.cos(t), np.zeros(5000)):
+        np.testing.assert_array_equal(cumulative_trapezoid(y, t), scipy_cumtrapz(y, t, initial=0.0))
+    np.testing.assert_array_equal(cumulative_trapezoid(np.array([2.0]), np.array([1.0])), [0.0])

@@ -49,8 +49,13 @@ def lever_offset(heading, lever_arm) -> tuple[np.ndarray, np.ndarray]:
     """East and north [m] of a body-frame lever arm (forward, left) [m] at ``heading`` [rad,
     from east counter-clockwise]: R(theta) (lf, ll) (thesis Tab 11-12). Its derivative with
     respect to the heading is the offset turned by 90 degrees, (-dn, de)."""
+    return lever_offset_cs(np.cos(heading), np.sin(heading), lever_arm)
+
+
+def lever_offset_cs(c, s, lever_arm) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`lever_offset` from the heading's cosine ``c`` and sine ``s`` (for callers that
+    have them already): (c lf - s ll, s lf + c ll) [m]."""
     lf, ll = (float(v) for v in lever_arm)
-    c, s = np.cos(heading), np.sin(heading)
     return c * lf - s * ll, s * lf + c * ll
 
 

@@ -22,9 +22,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import cumulative_trapezoid
 
-from tmmkit.frames.rotations import lever_offset
+from tmmkit.frames.rotations import lever_offset_cs
 from tmmkit.robust import fit
 
 
@@ -91,16 +90,31 @@ def dead_reckoning(
     return np.column_stack([e0 + Ie + de, n0 + In + dn])
 
 
+def cumulative_trapezoid(y: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """The trapezoidal integral of ``y`` over ``t`` from t_0 at every t_i (1-D): 0, then the
+    running sum of (t_i - t_i-1) (y_i + y_i-1) / 2; the same operations, and so the same bits, as
+    ``scipy.integrate.cumulative_trapezoid(y, t, initial=0.0)``, at about half its cost (no
+    array-API dispatch, fewer temporaries)."""
+    s = y[1:] + y[:-1]
+    s *= np.diff(t)
+    s /= 2.0
+    out = np.empty(y.shape[0])
+    out[0] = 0.0
+    np.cumsum(s, out=out[1:])
+    return out
+
+
 def _integrals(t, v, w, p, lever_arm):
     """The heading theta, the along-track terms k v (cos, sin) theta, their trapezoidal
     integrals I_e, I_n from t_0 and the lever offset (de, dn) of :func:`dead_reckoning`."""
     _, _, th0, k, b = p
     ww = (np.zeros_like(v) if w is None else w) - b
-    th = th0 + cumulative_trapezoid(ww, t, initial=0.0)
-    kc, ks = k * v * np.cos(th), k * v * np.sin(th)
-    Ie = cumulative_trapezoid(kc, t, initial=0.0)
-    In = cumulative_trapezoid(ks, t, initial=0.0)
-    de, dn = lever_offset(th, lever_arm)
+    th = th0 + cumulative_trapezoid(ww, t)
+    c, s = np.cos(th), np.sin(th)
+    kc, ks = k * v * c, k * v * s
+    Ie = cumulative_trapezoid(kc, t)
+    In = cumulative_trapezoid(ks, t)
+    de, dn = lever_offset_cs(c, s, lever_arm)
     return th, kc, ks, Ie, In, de, dn
 
 
@@ -117,21 +131,25 @@ def _dead_reckoning_jacobian(t, v, w, p, lever_arm):
     e0, n0, k = p[0], p[1], p[3]
     _, kc, ks, Ie, In, de, dn = _integrals(t, v, w, p, lever_arm)
     tau = t - t[0]
-    Jb = np.column_stack([cumulative_trapezoid(ks * tau, t, initial=0.0) + dn * tau,
-                          -cumulative_trapezoid(kc * tau, t, initial=0.0) - de * tau])
+    Jb = np.column_stack([cumulative_trapezoid(ks * tau, t) + dn * tau,
+                          -cumulative_trapezoid(kc * tau, t) - de * tau])
     path = np.column_stack([e0 + Ie + de, n0 + In + dn])
     Jth = np.column_stack([-In - dn, Ie + de])
     Jk = np.column_stack([Ie, In]) / k
     return path, Jth, Jk, Jb
 
 
-def _soft_l1(r: np.ndarray, f: float) -> tuple[float, np.ndarray, np.ndarray]:
+def _soft_l1_cost(r: np.ndarray, f: float) -> float:
     """The soft-L1 loss of residuals ``r`` at scale ``f`` as scipy's ``least_squares`` defines
-    it, cost = f^2 / 2 sum rho(z), rho(z) = 2 (sqrt(1 + z) - 1), z = (r / f)^2; returns (cost,
-    the IRLS weights rho'(z) = (1 + z)^-1/2, the Gauss-Newton row weights rho'(z) + 2 z rho''(z)
-    = (1 + z)^-3/2 of the covariance)."""
+    it, cost = f^2 / 2 sum rho(z), rho(z) = 2 (sqrt(1 + z) - 1), z = (r / f)^2."""
+    return float(f * f * np.sum(np.sqrt(1.0 + (r / f) ** 2) - 1.0))
+
+
+def _soft_l1(r: np.ndarray, f: float) -> tuple[float, np.ndarray, np.ndarray]:
+    """(:func:`_soft_l1_cost`, the IRLS weights rho'(z) = (1 + z)^-1/2, the Gauss-Newton row
+    weights rho'(z) + 2 z rho''(z) = (1 + z)^-3/2 of the covariance)."""
     q = 1.0 + (r / f) ** 2
-    return float(f * f * np.sum(np.sqrt(q) - 1.0)), q**-0.5, q**-1.5
+    return _soft_l1_cost(r, f), q**-0.5, q**-1.5
 
 
 def calibrate_by_dead_reckoning(
@@ -183,7 +201,7 @@ def calibrate_by_dead_reckoning(
 
     def cost_of(p):
         r = dead_reckoning(odo_t, v, w, p, lever_arm)[ok] - G
-        return _soft_l1(np.append(r.ravel(), sp * (p[3] - 1.0)), robust_scale)[0]
+        return _soft_l1_cost(np.append(r.ravel(), sp * (p[3] - 1.0)), robust_scale)
 
     def linearise(p):
         path, Jth, Jk, Jb = _dead_reckoning_jacobian(odo_t, v, w, p, lever_arm)
