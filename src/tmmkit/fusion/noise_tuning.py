@@ -22,6 +22,7 @@ filter's innovations actually show, which keeps the filter consistent without a 
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from dataclasses import dataclass
@@ -112,6 +113,12 @@ def tune_noise(make_filter, streams: list[tuple], x0, P0, t0: float, gnss_name: 
     n_events = int(sum(w[1].size for w in window))
     cache: dict[tuple, float] = {}
     first: dict = {}
+    # the window's sequence merged once; each pass scales its GNSS events' R (the same numbers
+    # as merging the scaled streams: R * s_r, the padding zeros stay zeros)
+    base = MeasurementSequence.from_streams(window)
+    dims = np.array([mm.dim for mm in base.models])
+    g = [j for j, mm in enumerate(base.models) if mm.name == gnss_name]
+    is_gnss = np.isin(base.kind, g)
 
     def nll(theta: np.ndarray) -> float:
         key = tuple(np.round(theta, 6))
@@ -120,8 +127,9 @@ def tune_noise(make_filter, streams: list[tuple], x0, P0, t0: float, gnss_name: 
         if np.any(np.abs(theta) > LOG_LIMIT):
             return math.inf
         s_r, s_q = math.exp(theta[0]), math.exp(theta[1])
-        seq = MeasurementSequence.from_streams(scaled_streams(window, gnss_name, s_r))
-        dims = np.array([mm.dim for mm in seq.models])
+        seq = copy.copy(base)
+        seq.R = base.R.copy()
+        seq.R[is_gnss] *= s_r
         try:
             res = make_filter(s_q).run(seq, x0, P0, t0)
             value = neg_log_likelihood(res, dims)
@@ -129,8 +137,7 @@ def tune_noise(make_filter, streams: list[tuple], x0, P0, t0: float, gnss_name: 
             value = math.inf
         else:
             if not first:
-                g = [j for j, mm in enumerate(seq.models) if mm.name == gnss_name]
-                nis = res.nis[np.isin(res.kind, g) & np.isfinite(res.nis)]
+                nis = res.nis[is_gnss & np.isfinite(res.nis)]
                 first["nis"] = float(nis.mean()) if nis.size else math.nan
         cache[key] = value
         return value
