@@ -128,6 +128,14 @@ def _block_tridiagonal_inverse(D, U):
     return diag, off, True
 
 
+def _summed(flat: np.ndarray, values: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """An array of ``shape`` holding at each flat index of ``flat`` the sum of its ``values``,
+    zero elsewhere: ``np.add.at(np.zeros(shape), unravelled flat, values)``, summed in the same
+    order from 0 (the same bits), by ``np.bincount`` (about 10 x cheaper)."""
+    size = int(np.prod(shape))
+    return np.bincount(flat, weights=values, minlength=size)[:size].reshape(shape)
+
+
 class BorderedBanded:
     """Solver of N dx = r for the drive: block tridiagonal in the epochs (blocks of q unknowns)
     with a border of g global unknowns. A = N[:m, :m] by banded Cholesky (LAPACK pbtrf, half
@@ -166,13 +174,13 @@ class BorderedBanded:
         over its non-zeros."""
         q, K = self.q, self.m // self.q
         coo = self.A.tocoo()
-        bi, bj = coo.row // q, coo.col // q
-        D = np.zeros((K, q, q))
-        U = np.zeros((max(K - 1, 0), q, q))
+        row, col = coo.row.astype(np.int64), coo.col.astype(np.int64)
+        bi, bj = row // q, col // q
+        flat = (bi * q + row % q) * q + col % q  # (block, row, column) in a block
         on = bi == bj
-        np.add.at(D, (bi[on], coo.row[on] % q, coo.col[on] % q), coo.data[on])
+        D = _summed(flat[on], coo.data[on], (K, q, q))
         up = bj == bi + 1
-        np.add.at(U, (bi[up], coo.row[up] % q, coo.col[up] % q), coo.data[up])
+        U = _summed(flat[up], coo.data[up], (max(K - 1, 0), q, q))
         return D, U
 
     def inverse_blocks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -219,8 +227,7 @@ class BorderedBanded:
         local = np.where(J.col < self.m, J.col - base[J.row] * q, 2 * q + (J.col - self.m))
         if np.any((local < 0) | (local >= n_loc)):
             raise NumericalError("leverages: a row spans more than two consecutive epochs")
-        Jl = np.zeros((J.shape[0], n_loc))
-        np.add.at(Jl, (J.row, local), J.data)
+        Jl = _summed(J.row.astype(np.int64) * n_loc + local, J.data, (J.shape[0], n_loc))
         return np.einsum("ri,rij,rj->r", Jl, Sig[base], Jl)
 
     def block_covariances(self, idx: list[int]) -> np.ndarray:
