@@ -28,18 +28,19 @@ _TWO_PI = 2.0 * math.pi
 _INV_TWO_PI = 1.0 / _TWO_PI
 
 
-def _gains(P_pred: np.ndarray, cross: np.ndarray) -> np.ndarray:
-    """The smoother gains B = C P_pred^-1 of a stack of steps (one batched solve)."""
+def _gains_t(P_pred: np.ndarray, cross: np.ndarray) -> np.ndarray:
+    """The transposed smoother gains B' = P_pred^-1 C' of a stack of steps (one batched solve;
+    C-contiguous, as :func:`rts_steps` reads them)."""
     try:
-        return np.swapaxes(np.linalg.solve(P_pred, np.swapaxes(cross, -1, -2)), -1, -2)
+        return np.linalg.solve(P_pred, np.swapaxes(cross, -1, -2))
     except np.linalg.LinAlgError:
         raise NumericalError("smoother: a predicted covariance is singular") from None
 
 
 @jit
-def rts_steps(x, P, x_pred_next, P_pred_next, B, heading, x_next, P_next, xs, Ps):
+def rts_steps(x, P, x_pred_next, P_pred_next, Bt, heading, x_next, P_next, xs, Ps):
     """The RTS steps (module docstring) k = L-1 .. 0 of L events, in place into ``xs``, ``Ps``
-    (L, n) / (L, n, n): step k takes the filtered ``x[k]``, ``P[k]``, the gain ``B[k]`` and the
+    (L, n) / (L, n, n): step k takes the filtered ``x[k]``, ``P[k]``, the gain ``Bt[k]'`` and the
     prediction ``x_pred_next[k]``, ``P_pred_next[k]`` of the event after k, whose smoothed state
     is (``x_next``, ``P_next``) for k = L-1 and (``xs[k+1]``, ``Ps[k+1]``) otherwise. The
     heading differences (state indices ``heading``) are wrapped to [-pi, pi) with the operations
@@ -63,13 +64,13 @@ def rts_steps(x, P, x_pred_next, P_pred_next, B, heading, x_next, P_next, xs, Ps
             for j in range(n):
                 s = 0.0
                 for m in range(n):
-                    s += B[k, i, m] * D[m, j]
+                    s += Bt[k, m, i] * D[m, j]
                 M[i, j] = s
         for i in range(n):  # D = P_k|k + M B_k'
             for j in range(n):
                 s = 0.0
                 for m in range(n):
-                    s += M[i, m] * B[k, j, m]
+                    s += M[i, m] * Bt[k, m, j]
                 D[i, j] = P[k, i, j] + s
         for i in range(n):
             Ps[k, i, i] = D[i, i]
@@ -80,7 +81,7 @@ def rts_steps(x, P, x_pred_next, P_pred_next, B, heading, x_next, P_next, xs, Ps
         for i in range(n):
             s = 0.0
             for m in range(n):
-                s += B[k, i, m] * d[m]
+                s += Bt[k, m, i] * d[m]
             xs[k, i] = x[k, i] + s
 
 
@@ -99,12 +100,12 @@ def rts_backward(x, P, x_pred, P_pred, cross, angle, after=None) -> tuple[np.nda
     heading = np.asarray(angle, dtype=np.int64)
     if after is not None:  # the last event's step, with the next window's first event
         xs_n, Ps_n, xp_n, Pp_n, C_n = (c(v, float) for v in after)
-        B_n = _gains(Pp_n[None], C_n[None])
-        rts_steps(x[K - 1:], P[K - 1:], xp_n[None], Pp_n[None], B_n, heading, xs_n, Ps_n,
+        Bt_n = _gains_t(Pp_n[None], C_n[None])
+        rts_steps(x[K - 1:], P[K - 1:], xp_n[None], Pp_n[None], Bt_n, heading, xs_n, Ps_n,
                   xs[K - 1:], Ps[K - 1:])
     if K > 1:
-        B = c(_gains(P_pred[1:], cross[1:]))
-        rts_steps(x[:K - 1], P[:K - 1], x_pred[1:], P_pred[1:], B, heading, xs[K - 1],
+        Bt = _gains_t(P_pred[1:], cross[1:])
+        rts_steps(x[:K - 1], P[:K - 1], x_pred[1:], P_pred[1:], Bt, heading, xs[K - 1],
                   Ps[K - 1], xs[:K - 1], Ps[:K - 1])
     if heading.size:
         xs[:, heading] = wrap(xs[:, heading])
