@@ -15,17 +15,13 @@ compiled loop (:func:`rts_steps`, numba: about 1 s to compile on first use, cach
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from tmmkit._jit import jit
 from tmmkit.errors import InputError, NumericalError
+from tmmkit.filters.kernels import wrap_angle
 from tmmkit.filters.result import FilterResult
 from tmmkit.motion.angles import wrap
-
-_TWO_PI = 2.0 * math.pi
-_INV_TWO_PI = 1.0 / _TWO_PI
 
 
 def _gains_t(P_pred: np.ndarray, cross: np.ndarray) -> np.ndarray:
@@ -43,8 +39,8 @@ def rts_steps(x, P, x_pred_next, P_pred_next, Bt, heading, x_next, P_next, xs, P
     (L, n) / (L, n, n): step k takes the filtered ``x[k]``, ``P[k]``, the gain ``Bt[k]'`` and the
     prediction ``x_pred_next[k]``, ``P_pred_next[k]`` of the event after k, whose smoothed state
     is (``x_next``, ``P_next``) for k = L-1 and (``xs[k+1]``, ``Ps[k+1]``) otherwise. The
-    heading differences (state indices ``heading``) are wrapped to [-pi, pi) with the operations
-    of :func:`tmmkit.motion.angles.wrap`; P_k|N is symmetrised as 0.5 (P + P'). Products are
+    heading differences (state indices ``heading``) are wrapped to [-pi, pi) by
+    :func:`tmmkit.filters.kernels.wrap_angle` (the operations of :func:`tmmkit.motion.angles.wrap`); P_k|N is symmetrised as 0.5 (P + P'). Products are
     plain sums in index order (numpy's BLAS sums in its own order: equal to rounding)."""
     L, n = x.shape
     d = np.empty(n)
@@ -58,8 +54,7 @@ def rts_steps(x, P, x_pred_next, P_pred_next, Bt, heading, x_next, P_next, xs, P
             for j in range(n):
                 D[i, j] = Pn[i, j] - P_pred_next[k, i, j]
         for i in heading:
-            a = d[i]
-            d[i] = a - _TWO_PI * math.floor((a + math.pi) * _INV_TWO_PI)
+            d[i] = wrap_angle(d[i])
         for i in range(n):  # M = B_k (P_k+1|N - P_k+1|k)
             for j in range(n):
                 s = 0.0

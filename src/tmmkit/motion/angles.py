@@ -6,8 +6,6 @@ Every difference or mean of headings in tmmkit goes through these, so that 359 d
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 _TWO_PI = 2.0 * np.pi
@@ -18,12 +16,6 @@ def wrap(angle: np.ndarray | float) -> np.ndarray:
     """Wrap angles [rad] to [-pi, pi)."""
     a = np.asarray(angle, dtype=float)
     return a - _TWO_PI * np.floor((a + np.pi) * _INV_TWO_PI)
-
-
-def wrap_float(angle: float) -> float:
-    """:func:`wrap` of one number [rad], as a float (the same floating-point operations, without
-    numpy's per-call cost: for loops that wrap one angle at a time)."""
-    return angle - _TWO_PI * math.floor((angle + math.pi) * _INV_TWO_PI)
 
 
 def circular_mean(
