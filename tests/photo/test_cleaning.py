@@ -1,5 +1,7 @@
 """The tie point cleaning procedure (thesis 2.3) on synthetic pairs with wrong matches."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -12,8 +14,9 @@ from tmmkit.photo.cleaning import (
     pick_zone_points,
     spread_combinations,
 )
-from tmmkit.photo.coplanarity import image_vectors
-from tmmkit.photo.relor import in_front
+from tmmkit.photo.coplanarity import CoplanarityModel, Parametrisation, image_vectors
+from tmmkit.photo.matching import keypoint_sigmas
+from tmmkit.photo.relor import check_tiepoints, in_front, params_from_relative
 from tmmkit.photo.synthetic import add_wrong_matches, synthetic_pair, with_keypoint_noise
 from tmmkit.robust.fs_envelopes import mdr_envelopes
 
@@ -214,3 +217,69 @@ def test_near_planar_facade_does_not_end_at_the_twin(monkeypatch, trial, keypoin
     before = clean_tiepoints(x1, x2, pair.c, sigmas=sig, method=method, seed=trial)
     assert np.degrees(rotation_angle(before.orientation.R.T @ pair.R)) > 5.5
     assert np.sum(before.inliers & ~out) < 65
+
+
+PHONE_WIDE_PAIR = Path(__file__).parent / "data" / "phone_wide_pair.txt"
+
+
+def _phone_wide_pair():
+    """The fixture's tie points, principal distance [px], true R and keypoint sigmas [px]."""
+    meta = {}
+    for line in PHONE_WIDE_PAIR.read_text().splitlines():
+        words = line[2:].split() if line.startswith("#") else []
+        if words and words[0] in ("c_px", "R_true"):
+            meta[words[0]] = np.array(words[1:], dtype=float)
+    a = np.loadtxt(PHONE_WIDE_PAIR)
+    return (a[:, :2], a[:, 2:4], float(meta["c_px"][0]), meta["R_true"].reshape(3, 3),
+            keypoint_sigmas(a[:, 4], a[:, 5]))
+
+
+# rotation error [deg] with the subset's points judged by prediction, and without (before)
+PHONE_WIDE_ERRORS = {"lms": (0.0462, 0.4993), "lms+ransac": (0.0302, 0.4896),
+                     "lms+fs": (0.0410, 0.4896)}
+
+
+@pytest.mark.parametrize("method", list(PHONE_WIDE_ERRORS))
+def test_wrong_match_in_the_reference_subset_is_judged_by_prediction(monkeypatch, method):
+    # Issue 11's phone triplet reproduced (benchmarks/bench_phone_triplet.py): the wide pair 1-3
+    # (49 deg, 10 m, 252 SIFT matches) of seed 2. The best LMS subset holds wrong match #64
+    # (52 px off its true epipolar line, keypoint size 2 px: sigma 0.11 px); its exact solution
+    # is 0.5 deg off and fits #64 with a zero residual. Before, #64 stayed an inlier, started
+    # RANSAC's refits and the Forward Search, and its leverage held every route 0.49-0.50 deg
+    # off the truth (the true inliers alone: 0.025 deg). Judged by the fit of the other
+    # inliers, #64 is an outlier and the error drops tenfold.
+    x1, x2, c, R_true, sig = _phone_wide_pair()
+    for judged in (True, False):
+        if not judged:
+            monkeypatch.setattr(cleaning, "check_subset_points",
+                                lambda l, c, sig, lms_in, *args: lms_in)
+        r = cleaning.clean_tiepoints(x1, x2, c, sigmas=sig, method=method, seed=2002)
+        err = np.degrees(rotation_angle(r.orientation.R.T @ R_true))
+        assert 64 in r.reference_subset.tolist()
+        assert bool(r.inliers[64]) is not judged
+        assert err == pytest.approx(PHONE_WIDE_ERRORS[method][0 if judged else 1], abs=2e-3)
+
+
+def test_check_subset_points_drops_only_a_wrong_subset_point():
+    # A relief facade (150 points, 0.15 px): the mask says every point is an inlier, as under a
+    # subset solution that passes through wrong match #7 (shifted by (40, 25) px in frame 2).
+    # #7 is 15.3 px off under the truth; judged by the fit of the others it becomes an outlier,
+    # the subset's good points and every point outside the subset keep their status.
+    pair = synthetic_pair(150, scene="relief", base="sideways", noise_px=0.15, seed=41)
+    x2 = pair.xe2.copy()
+    x2[7] += (40.0, 25.0)
+    l, sig = check_tiepoints(pair.xe1, x2, 0.15)
+    lms_in = np.ones(150, dtype=bool)
+    lms_in[[3, 99]] = False  # LMS outliers elsewhere stay outliers
+    subset = np.array([7, 20, 50, 90, 140])
+    out = cleaning.check_subset_points(l, pair.c, sig, lms_in, subset, (pair.R, pair.b),
+                                       2.5 * 0.15, np.ones(150))
+    assert np.flatnonzero(~out).tolist() == [3, 7, 99]
+    res = CoplanarityModel(Parametrisation("asymmetric", 0, 1.0), pair.c).point_residuals(
+        params_from_relative(Parametrisation("asymmetric", 0, 1.0), pair.R, pair.b), l)
+    assert res[7] == pytest.approx(15.32, abs=0.01)
+    # a clean subset, #7 flagged by LMS: nothing changes
+    lms_in[7] = False
+    assert np.array_equal(cleaning.check_subset_points(
+        l, pair.c, sig, lms_in, np.array([10, 20, 50, 90, 140]), (pair.R, pair.b), 2.5 * 0.15,
+        np.ones(150)), lms_in)

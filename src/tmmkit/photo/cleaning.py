@@ -9,7 +9,9 @@
    or LTS (the smallest sum of the h smallest squared residuals). All subsets get a Newton
    step from a robust start and are ranked on the zone points; the 50 best are solved to convergence and ranked on
    all tie points (so that the choice reflects the whole pair). The first scale is the
-   Rousseeuw-Leroy S0 = 1.4826 (1 + 5/(n - p)) sqrt(med r^2) (eq 12 with its errata).
+   Rousseeuw-Leroy S0 = 1.4826 (1 + 5/(n - p)) sqrt(med r^2) (eq 12 with its errata); the
+   LMS inliers are the points within ``cutoff`` S0, the 5 points of the subset itself judged
+   by prediction (:func:`check_subset_points`: they fit its exact solution by construction).
 3. From that clean start, RANSAC (the thesis's variant: the LMS inliers as reference set, a
    residual threshold, refit on the inliers until the set is stable) or the Forward Search
    (Atkinson & Riani 2000; from 80 % of the LMS inliers, FSDA's FSR envelopes and signal rules)
@@ -355,6 +357,9 @@ def clean_tiepoints(
     R_ref, b_ref, front = _oriented(param, x_ref, v1, v2)
     # cheirality: a tie point behind either camera is an outlier whatever its residual
     lms_in = (res_ref <= cutoff * s0) & front
+    # the subset's own points fit its exact solution by construction: judged by a fit without
+    # them (a wrong match among them would otherwise start RANSAC / the Forward Search)
+    lms_in = check_subset_points(l, c, sig, lms_in, sel[best], (R_ref, b_ref), cutoff * s0, ws)
     stage = method.split("+")[1] if "+" in method else None
     monitor = None
     if stage is None:
@@ -381,6 +386,44 @@ def clean_tiepoints(
     ro, inl = _final_adjustment(xe1, xe2, c, sig, inl, model, (R_ref, b_ref))
     return _finish(method, inl, ~lms_in, ro, s0, sel[best], zp, len(combos), n_solved,
                    monitor, xe1, l, c)
+
+
+def check_subset_points(l: np.ndarray, c: float, sig: np.ndarray, lms_in: np.ndarray,
+                        subset: np.ndarray, ref: tuple[np.ndarray, np.ndarray],
+                        threshold: float, ws: np.ndarray) -> np.ndarray:
+    """The LMS/LTS inliers with the reference subset's own points judged by prediction.
+
+    The 5 points of the best subset define its exact solution, so their residuals under it
+    are zero whether they are right or wrong matches: they carry no evidence. A wrong match
+    among them (a repeated window, a blob matched across a wide base) has been seen to bend
+    that solution by 0.5 deg and, kept as an "inlier" with zero residual, to start RANSAC's
+    refits and the Forward Search's first subset (which never removes a unit), where its
+    leverage holds the fit on it (benchmarks/bench_phone_triplet.py, docs/imagery.md). Here
+    the subset's points are instead judged like every other tie point, by their residual
+    |g| / |dg/dl| [px] (over :func:`relative_sigmas` ``ws``) under the Gauss-Helmert adjustment
+    of the other inliers, from the reference orientation ``ref`` = (R, b), against the same
+    ``threshold`` (cutoff x S0) and cheirality; those that fail become outliers. Returns the
+    new mask (``lms_in`` unchanged when the others are too few or do not converge)."""
+    others = lms_in.copy()
+    others[subset] = False
+    if others.sum() < P + 1:
+        return lms_in
+    R, b = ref
+    param = parametrisation_for("asymmetric", "auto", b, 1.0)
+    try:
+        ro = adjust(l[others], c, param, params_from_relative(param, R, b), sig[others],
+                    max_iter=10)
+    except NumericalError:
+        return lms_in
+    if not np.all(np.isfinite(ro.params)):
+        return lms_in
+    ls = l[subset]
+    r = CoplanarityModel(ro.param, c).point_residuals(ro.params, ls) / ws[subset]
+    ok = (r <= threshold) & in_front(ro.R, ro.b, image_vectors(ls[:, :2], c),
+                                     image_vectors(ls[:, 2:], c))
+    out = lms_in.copy()
+    out[subset[~ok]] = False
+    return out
 
 
 def _oriented(param: Parametrisation, x: np.ndarray, v1: np.ndarray, v2: np.ndarray):
