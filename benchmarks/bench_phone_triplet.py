@@ -30,8 +30,8 @@ of with OpenCV's 5 iterations; and, beyond the issue's list, a wrong camera mode
 distance 3 % too long, k1 k2 20 % too weak, the distortion ignored).
 
 The rendered photos' matches are cached in $TMPDIR/phone_triplet (npz per seed). Writes
-benchmarks/results/phone_triplet.json. Run (CPU: ~30 s per seed to render and match, ~2 s to
-orient):
+benchmarks/results/phone_triplet.json. Run (CPU: ~40 s per seed to render and match, cached
+after the first run; ~2 s per seed to orient):
     nice -n 10 .venv/bin/python benchmarks/bench_phone_triplet.py [--seeds 0-7] [--variants]
 """
 
