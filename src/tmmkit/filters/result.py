@@ -30,7 +30,14 @@ class FilterResult:
     - ``extras``: method-specific output (e.g. ESS of a particle filter);
     - ``variances``, ``variances_smooth`` (K, n), ``P_last``, ``P_smooth_last`` (n, n): set by the
       windowed run (:mod:`tmmkit.filters.windowed`), whose stores ``P``, ``P_pred``, ``x_pred``,
-      ``cross`` and ``P_smooth`` are None; use :meth:`state_variances` / :meth:`last_covariance`.
+      ``cross`` and ``P_smooth`` are None; use :meth:`state_variances` / :meth:`last_covariance`;
+    - ``rows`` (R,): set by a windowed run that kept the states of some events only (the last
+      event of each time stamp: :func:`tmmkit.filters.windowed.run_windowed`'s ``rows``): then
+      ``x``, ``variances``, ``x_smooth`` and ``variances_smooth`` have one row per index in
+      ``rows`` (R rows), while ``t``, ``kind``, ``nis`` and ``status`` keep all K events;
+    - ``std_innovation`` (K, mmax): the standardised innovations nu_i / sqrt(S_ii) (NaN-padded),
+      kept instead of ``innovation`` and ``S`` (both None then) by such a run; use
+      :meth:`standardized_innovations`.
     """
 
     t: np.ndarray
@@ -56,6 +63,8 @@ class FilterResult:
     variances_smooth: np.ndarray | None = None
     P_last: np.ndarray | None = None
     P_smooth_last: np.ndarray | None = None
+    rows: np.ndarray | None = None
+    std_innovation: np.ndarray | None = None
 
     def state_variances(self, smoothed: bool = False) -> np.ndarray:
         """(K, n) the diagonals of the filtered (or smoothed) covariances."""
@@ -70,6 +79,14 @@ class FilterResult:
         if P is None:
             return self.P_smooth_last if smoothed else self.P_last
         return P[-1]
+
+    def standardized_innovations(self, sel=slice(None), m: int | None = None) -> np.ndarray:
+        """(k, m) the first ``m`` (default mmax) innovation components of the events ``sel``
+        divided by their own sigma, nu_i / sqrt(S_ii) [-] (NaN where padded or not updated)."""
+        if self.std_innovation is not None:
+            return self.std_innovation[sel, :m]
+        d = np.sqrt(np.diagonal(self.S[sel], axis1=1, axis2=2)[:, :m])
+        return self.innovation[sel, :m] / d
 
     @property
     def skipped(self) -> np.ndarray:

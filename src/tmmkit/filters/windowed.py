@@ -4,10 +4,13 @@ The forward pass runs the filter's own ``run`` (compiled loop or not) over conse
 of ``window`` events, each started from the last filtered state (x, P) of the one before at its
 time: the run loops carry nothing else from one event to the next (the sigma points of a
 prediction are used by that event only), so the windows reproduce the single run exactly. Each
-window's stores (P, P_pred, cross, x_pred: 3 n^2 + n numbers per event, the bulk of a run's
-memory) go to ``.npy`` files in a scratch folder; in memory stay the per-event vectors (states,
-state variances, innovations, NIS, statuses: about 4 n + 8 numbers per event with the
-smoothed ones).
+window's stores (x, P, P_pred, cross, x_pred: 3 n^2 + 2 n numbers per event, the bulk of a
+run's memory) go to ``.npy`` files in a scratch folder; in memory stay the per-event vectors
+(states, state variances, innovations, NIS, statuses: about 4 n + 8 numbers per event with the
+smoothed ones), or, with ``rows`` and ``innovations="standardized"`` (what the fusion pipeline
+asks for), the states and variances of the given events only (the last of each time stamp:
+about half the events of a 100 Hz odometer with fixes at its epochs) and mmax + 1 numbers per
+event (NIS, standardised innovations).
 
 The backward pass is the fixed-interval RTS smoother of :mod:`tmmkit.filters.rts` (thesis eq
 32-34; Saerkkae 2008 for the unscented form) run from the last window to the first, each window
@@ -36,7 +39,7 @@ from tmmkit.filters.rts import rts_backward
 WINDOW = 100_000
 """Events per window (about 60 MB of covariance stores for a 7-state model on disk per
 window, 3 s of a 100 Hz odometer's two streams)."""
-_STORES = ("P", "P_pred", "cross", "x_pred")
+_STORES = ("x", "P", "P_pred", "cross", "x_pred")
 
 
 def sub_sequence(seq: MeasurementSequence, a: int, b: int) -> MeasurementSequence:
@@ -52,21 +55,52 @@ def _diag(P: np.ndarray) -> np.ndarray:
     return np.diagonal(P, axis1=1, axis2=2).copy()
 
 
+def _standardized(res: FilterResult) -> np.ndarray:
+    """nu_i / sqrt(S_ii) of every event of a run (NaN where padded or not updated)."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return res.innovation / np.sqrt(np.diagonal(res.S, axis1=1, axis2=2))
+
+
 def run_windowed(filt, seq: MeasurementSequence, x0, P0, t0: float, smoothed: bool = True,
-                 window: int = WINDOW, scratch: str | Path | None = None) -> FilterResult:
+                 window: int = WINDOW, scratch: str | Path | None = None,
+                 rows: np.ndarray | None = None,
+                 innovations: str = "full") -> FilterResult:
     """Filter (and, if ``smoothed``, smooth) ``seq`` window by window (module docstring).
 
     Returns a :class:`FilterResult` whose stores ``P``, ``P_pred``, ``cross`` and ``x_pred``
     are None: its ``variances`` (and ``variances_smooth``) and ``P_last`` (``P_smooth_last``) hold
-    what the pipeline reads of them (:meth:`FilterResult.state_variances`)."""
+    what the pipeline reads of them (:meth:`FilterResult.state_variances`).
+
+    ``rows``: increasing event indices whose filtered and smoothed states and variances are
+    kept (the result's ``rows``; e.g. the last event of each time stamp, which is what a
+    trajectory reads); None: every event. The filtered states of every event also go to the
+    windows' files, where the smoother reads them. ``innovations``: ``"full"`` keeps
+    ``innovation`` and ``S``; ``"standardized"`` keeps only nu_i / sqrt(S_ii) per event
+    (``std_innovation``: mmax numbers per event instead of mmax + mmax^2), what
+    :func:`tmmkit.fusion.consistency.nis_consistency` reads. The kept numbers are those of
+    ``rows = None, innovations = "full"`` bit for bit (tests/filters/test_windowed.py)."""
     if window < 2:
         raise InputError(f"windowed filter: window must be >= 2 events, got {window}")
+    if innovations not in ("full", "standardized"):
+        raise InputError(f"windowed filter: innovations must be 'full' or 'standardized', "
+                         f"got {innovations!r}")
     K = len(seq)
     n = np.asarray(x0).shape[0]
     mmax = seq.z.shape[1]
-    keep = {"x": np.empty((K, n)), "variances": np.empty((K, n)),
-            "innovation": np.empty((K, mmax)), "S": np.empty((K, mmax, mmax)),
+    if rows is not None:
+        rows = np.asarray(rows, dtype=np.int64)
+        if rows.ndim != 1 or (rows.size and (rows[0] < 0 or rows[-1] >= K
+                                             or np.any(np.diff(rows) <= 0))):
+            raise InputError("windowed filter: rows must be increasing event indices")
+    R = K if rows is None else rows.size
+    keep = {"x": np.empty((R, n)), "variances": np.empty((R, n)),
             "nis": np.empty(K), "status": np.empty(K, dtype=np.int8)}
+    if innovations == "full":
+        keep["innovation"] = np.empty((K, mmax))
+        keep["S"] = np.empty((K, mmax, mmax))
+    else:
+        keep["std_innovation"] = np.empty((K, mmax))
+    per_row = ("x", "variances")
     with tempfile.TemporaryDirectory(prefix="tmmkit-windows-", dir=scratch) as tmp:
         folder = Path(tmp)
         files = []
@@ -81,17 +115,27 @@ def run_windowed(filt, seq: MeasurementSequence, x0, P0, t0: float, smoothed: bo
             for name in _STORES:
                 f[name] = folder / f"{name}_{i}.npy"
                 np.save(f[name], getattr(res, name))
-            files.append((a, b, f))
+            ra, rb = (a, b) if rows is None else np.searchsorted(rows, [a, b])
+            local = slice(None) if rows is None else rows[ra:rb] - a
+            files.append((a, b, ra, rb, local, f))
             for name, arr in keep.items():
-                arr[a:b] = _diag(res.P) if name == "variances" else getattr(res, name)
+                if name == "variances":
+                    arr[ra:rb] = _diag(res.P)[local]
+                elif name == "std_innovation":
+                    arr[a:b] = _standardized(res)
+                elif name in per_row:
+                    arr[ra:rb] = getattr(res, name)[local]
+                else:
+                    arr[a:b] = getattr(res, name)
             template = res
             del res
         out = FilterResult(
             t=seq.t.copy(), x=keep["x"], P=None, x_pred=None, P_pred=None, cross=None,
-            innovation=keep["innovation"], S=keep["S"], nis=keep["nis"],
+            innovation=keep.get("innovation"), S=keep.get("S"), nis=keep["nis"],
             status=keep["status"], kind=seq.kind.copy(), state_names=template.state_names,
             angle_mask=template.angle_mask, repairs=repairs, extras=dict(template.extras),
-            variances=keep["variances"], P_last=P.copy(),
+            variances=keep["variances"], P_last=P.copy(), rows=rows,
+            std_innovation=keep.get("std_innovation"),
         )
         out.extras["windows"] = len(files)
         if smoothed:
@@ -101,19 +145,20 @@ def run_windowed(filt, seq: MeasurementSequence, x0, P0, t0: float, smoothed: bo
 
 def _smooth_windows(res: FilterResult, files: list) -> None:
     """The backward RTS pass over the windows' files (module docstring); fills ``x_smooth``,
-    ``variances_smooth`` and ``P_smooth_last`` of ``res``."""
+    ``variances_smooth`` and ``P_smooth_last`` of ``res`` (at its ``rows``)."""
     xs = np.empty_like(res.x)
     var_s = np.empty_like(res.x)
     angle = np.flatnonzero(res.angle_mask)
     after = None  # (x_smooth, P_smooth, x_pred, P_pred, cross) of the next window's first event
-    for a, b, f in reversed(files):
-        P, Pp, C, xp = (np.load(f[name]) for name in _STORES)
-        xs[a:b], Ps = rts_backward(res.x[a:b], P, xp, Pp, C, angle, after)
+    for _, b, ra, rb, local, f in reversed(files):
+        x, P, Pp, C, xp = (np.load(f[name]) for name in _STORES)
+        xs_w, Ps = rts_backward(x, P, xp, Pp, C, angle, after)
         if b == len(res.t):
             res.P_smooth_last = Ps[-1].copy()
-        var_s[a:b] = _diag(Ps)
-        after = (xs[a].copy(), Ps[0].copy(), xp[0].copy(), Pp[0].copy(), C[0].copy())
-        del P, Pp, C, xp, Ps
+        xs[ra:rb] = xs_w[local]
+        var_s[ra:rb] = _diag(Ps)[local]
+        after = (xs_w[0].copy(), Ps[0].copy(), xp[0].copy(), Pp[0].copy(), C[0].copy())
+        del x, P, Pp, C, xp, Ps, xs_w
     res.x_smooth = xs
     res.variances_smooth = var_s
     res.P_smooth = None

@@ -76,8 +76,7 @@ def nis_consistency(res: FilterResult, models) -> dict[str, dict]:
         m = dims[kinds[0]]
         nis = res.nis[sel]
         lo, hi = chi2_band(m)
-        d = np.sqrt(np.diagonal(res.S[sel], axis1=1, axis2=2)[:, :m])
-        rho = lag1_correlation(res.innovation[sel, :m] / d)
+        rho = lag1_correlation(res.standardized_innovations(sel, m))
         out[name] = {
             "n": int(sel.sum()),
             "dim": m,

@@ -466,14 +466,35 @@ def initial_state(
     return x0, P0, t0
 
 
+SAME_TIME = 1e-6
+"""[s] Events closer in time than this are one epoch of a trajectory (the last of them)."""
+
+
+def last_of_time(t: np.ndarray) -> np.ndarray:
+    """Mask of the events that are the last of their time stamp (``t`` increasing; events
+    within :data:`SAME_TIME` of the next are not): the epochs of a trajectory."""
+    return np.r_[np.diff(t) > SAME_TIME, True]
+
+
 def trajectory_from(
     res: FilterResult, m, frame: LocalFrame, smoothed: bool, name: str
 ) -> Trajectory:
-    """States at each distinct event time (the last event of that time) as a trajectory."""
-    X = res.x_smooth if smoothed else res.x
-    t = res.t
-    last = np.r_[np.diff(t) > 1e-6, True]
-    X, V, t = X[last], res.state_variances(smoothed)[last], t[last]
+    """States at each distinct event time (the last event of that time, :func:`last_of_time`)
+    as a trajectory; from a result that kept those events' states only (``res.rows``, the
+    windowed run) or every event's."""
+    X, V = (res.x_smooth if smoothed else res.x), res.state_variances(smoothed)
+    last = last_of_time(res.t)
+    t = res.t[last]
+    if res.rows is None:
+        X, V = X[last], V[last]
+    else:
+        idx = np.flatnonzero(last)
+        at = np.searchsorted(res.rows, idx)
+        if at.size and (at[-1] >= res.rows.size or np.any(res.rows[at] != idx)):
+            raise ValueError("trajectory_from: the result did not keep the states of the "
+                             "last event of every time stamp")
+        if not np.array_equal(at, np.arange(res.rows.size)):
+            X, V = X[at], V[at]
     c = m.to_common(X)
 
     def col(a: np.ndarray, j: int) -> np.ndarray:
@@ -604,8 +625,12 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun
     if windowed:
         say(f"filtering{' and smoothing' if smoothing else ''} in windows of "
             f"{cfg.filter_window} events")
+        # the states of the trajectories' epochs only, the innovations standardised only:
+        # what the rest of the run reads (trajectory_from, nis_consistency)
         res = run_windowed(make_filter(filter_cfg, m), seq, x0, P0, t0, smoothed=smoothing,
-                           window=cfg.filter_window)
+                           window=cfg.filter_window,
+                           rows=np.flatnonzero(last_of_time(seq.t)),
+                           innovations="standardized")
     else:
         res = make_filter(filter_cfg, m).run(seq, x0, P0, t0)
     consistency = nis_consistency(res, seq.models)
