@@ -231,6 +231,7 @@ def run_cmd(config_file, **flags):
     console = make_console()
     with console.status("starting") as status:
         run = run_fusion(cfg, progress=lambda msg: status.update(msg))
+        run.release_result()  # the outputs and the summary do not read it: memory for writing
         if cfg.out is not None:
             status.update(f"writing {cfg.out}")
             files = write_outputs(run, cfg.out)

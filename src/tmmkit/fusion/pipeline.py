@@ -93,10 +93,19 @@ class FusionRun:
     solutions: dict[str, Trajectory]
     evaluation: Evaluation | None
     calibration: OdometerCorrection
-    result: FilterResult
+    result: FilterResult | None
     outages: np.ndarray
     outage_drift: dict | None = None
     info: dict = field(default_factory=dict)
+
+    def release_result(self) -> None:
+        """Drop the filter result (``result`` becomes None): its per-event vectors (states and
+        variances at every epoch, NIS, standardised innovations, statuses: ~0.15 kB per event,
+        0.9 GB for the 8 h day's 6 million events) are read by none of the outputs
+        (:func:`tmmkit.fusion.outputs.write_outputs` and the command line's summary read the
+        solutions, the evaluation and ``info``). For a caller that only writes the outputs
+        (``tmmkit fuse``, ``tmmkit fuse batch``)."""
+        self.result = None
 
 
 def peak_rss_mb() -> float:
