@@ -100,16 +100,22 @@ def test_bad_rates_exit_2(capsys, tmp_path, opt, value):
 
 
 def test_outputs_do_not_read_the_filter_result(run, tmp_path):
-    """``release_result`` (what ``tmmkit fuse`` calls before writing) leaves every output the
-    same: the CSV, KML and GeoJSON byte for byte, metrics.json, the GeoPackage's layers."""
+    """``keep_result=False`` (what ``tmmkit fuse`` asks for) leaves every output the same: the
+    CSV, KML and GeoJSON byte for byte, metrics.json without its timings, the GeoPackage's
+    layers."""
     kept = write_outputs(run, tmp_path / "kept")
-    released = type(run)(**run.__dict__)
-    released.release_result()
+    released = run_fusion(run.config, keep_result=False)
     assert released.result is None and run.result is not None
     files = write_outputs(released, tmp_path / "released")
     for kind in ("csv", "kml", "geojson"):
         assert files[kind].read_bytes() == kept[kind].read_bytes()
-    a, b = (json.loads(f["metrics"].read_text()) for f in (kept, files))
-    assert a == b
-    for layer in ("smoothed_points", "filtered_line"):
+
+    def numbers(f):
+        doc = json.loads(f["metrics"].read_text())
+        for k in ("seconds", "stage_seconds", "stage_peak_rss_mb"):
+            doc["run"].pop(k)
+        return doc
+
+    assert numbers(files) == numbers(kept)
+    for layer in ("smoothed_points", "filtered_line", "gnss_points"):
         assert _points(files["gpkg"], layer) == _points(kept["gpkg"], layer)

@@ -230,8 +230,8 @@ def run_cmd(config_file, **flags):
         check_output_folder(cfg.out)
     console = make_console()
     with console.status("starting") as status:
-        run = run_fusion(cfg, progress=lambda msg: status.update(msg))
-        run.release_result()  # the outputs and the summary do not read it: memory for writing
+        # the outputs and the summary do not read the filter result: dropped early
+        run = run_fusion(cfg, progress=lambda msg: status.update(msg), keep_result=False)
         if cfg.out is not None:
             status.update(f"writing {cfg.out}")
             files = write_outputs(run, cfg.out)

@@ -143,8 +143,7 @@ def fuse_drive(task: DriveTask) -> dict:
                  "exit_code": 0}
     try:
         cfg = drive_config(task)
-        run = run_fusion(cfg)
-        run.release_result()  # the outputs and the summary row do not read it
+        run = run_fusion(cfg, keep_result=False)  # the outputs and the row do not read it
         if task.out is not None:
             write_outputs(run, task.out / task.name)
     except TmmkitError as e:

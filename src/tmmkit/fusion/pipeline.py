@@ -98,15 +98,6 @@ class FusionRun:
     outage_drift: dict | None = None
     info: dict = field(default_factory=dict)
 
-    def release_result(self) -> None:
-        """Drop the filter result (``result`` becomes None): its per-event vectors (states and
-        variances at every epoch, NIS, standardised innovations, statuses: ~0.15 kB per event,
-        0.9 GB for the 8 h day's 6 million events) are read by none of the outputs
-        (:func:`tmmkit.fusion.outputs.write_outputs` and the command line's summary read the
-        solutions, the evaluation and ``info``). For a caller that only writes the outputs
-        (``tmmkit fuse``, ``tmmkit fuse batch``)."""
-        self.result = None
-
 
 def peak_rss_mb() -> float:
     """The process's peak resident memory so far [MB] (``ru_maxrss``; 0 where unknown)."""
@@ -554,8 +545,17 @@ def wants_tight(cfg: FusionConfig, inputs: FusionInputs) -> bool:
     return possible if cfg.tight is None else bool(cfg.tight)
 
 
-def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun:
-    """Run the whole pipeline of the module docstring for ``cfg``."""
+def run_fusion(cfg: FusionConfig, progress: Progress | None = None,
+               keep_result: bool = True) -> FusionRun:
+    """Run the whole pipeline of the module docstring for ``cfg``.
+
+    ``keep_result``: False drops the filter result (the run's ``result`` is None) once the
+    solutions and the run's facts (``info``) are taken from it, before the adjustments and the
+    evaluation: its per-event vectors (states and variances at every epoch, NIS, standardised
+    innovations, statuses: ~0.15 kB per event, 0.9 GB for the 8 h day's 6 million events) are
+    read by none of the outputs (:func:`tmmkit.fusion.outputs.write_outputs` and the command
+    line's summary read the solutions, the evaluation and ``info``). For a caller that only
+    writes the outputs (``tmmkit fuse``, ``tmmkit fuse batch``)."""
     t_start = time.perf_counter()
     stages: list[tuple[str, float]] = []
     peaks: list[float] = []
@@ -659,6 +659,16 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun
     solutions["filtered"] = trajectory_from(res, m, inputs.frame, False, "filtered")
     if smoothing:
         solutions["smoothed"] = trajectory_from(res, m, inputs.frame, True, "smoothed")
+    facts = {
+        "n_events": int(res.t.size),
+        "filter_windows": res.extras.get("windows", 1),
+        "repairs": len(res.repairs),
+        "n_gated": int((res.status == GATED).sum()),
+        "n_downweighted": int((res.status == DOWNWEIGHTED).sum()),
+        "self_calibration": self_calibration_summary(res, m, smoothing, cal),
+    }
+    if not keep_result:
+        res = None
     n_epochs = {"batch": fixes.t.size,
                 "tight": 0 if inputs.epochs is None else inputs.epochs.t.size}
     adjust = {
@@ -720,16 +730,16 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun
         "feeding": "every measurement at its own time"
         if cfg.resample == "none"
         else f"odometer resampled to the GNSS epochs ({cfg.resample})",
-        "n_events": int(res.t.size),
-        "filter_windows": res.extras.get("windows", 1),
-        "repairs": len(res.repairs),
+        "n_events": facts["n_events"],
+        "filter_windows": facts["filter_windows"],
+        "repairs": facts["repairs"],
         "calibration_estimate": None if estimated is None else estimated.to_dict(),
         "notes": notes,
-        "n_gated": int((res.status == GATED).sum()),
-        "n_downweighted": int((res.status == DOWNWEIGHTED).sum()),
+        "n_gated": facts["n_gated"],
+        "n_downweighted": facts["n_downweighted"],
         **{name: r.to_dict() if (r := adjusted.get(name)) else None for name in adjust},
         "skipped_before_start": before_start,
-        "self_calibration": self_calibration_summary(res, m, smoothing, cal),
+        "self_calibration": facts["self_calibration"],
         "noise_estimation": None if tuning is None else tuning.to_dict(),
         "consistency": consistency,
         "recommended": recommend_solution(solutions, whiteness_inflation(
