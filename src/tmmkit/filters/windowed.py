@@ -65,7 +65,9 @@ def run_windowed(filt, seq: MeasurementSequence, x0, P0, t0: float, smoothed: bo
                  window: int = WINDOW, scratch: str | Path | None = None,
                  rows: np.ndarray | None = None,
                  innovations: str = "full") -> FilterResult:
-    """Filter (and, if ``smoothed``, smooth) ``seq`` window by window (module docstring).
+    """Filter (and, if ``smoothed``, smooth) ``seq`` window by window (module docstring):
+    :func:`filter_windows` then :func:`smooth_windows`, the windows' files in a temporary
+    folder in ``scratch`` (default: the system's), removed on return.
 
     Returns a :class:`FilterResult` whose stores ``P``, ``P_pred``, ``cross`` and ``x_pred``
     are None: its ``variances`` (and ``variances_smooth``) and ``P_last`` (``P_smooth_last``) hold
@@ -79,6 +81,21 @@ def run_windowed(filt, seq: MeasurementSequence, x0, P0, t0: float, smoothed: bo
     (``std_innovation``: mmax numbers per event instead of mmax + mmax^2), what
     :func:`tmmkit.fusion.consistency.nis_consistency` reads. The kept numbers are those of
     ``rows = None, innovations = "full"`` bit for bit (tests/filters/test_windowed.py)."""
+    with tempfile.TemporaryDirectory(prefix="tmmkit-windows-", dir=scratch) as tmp:
+        out, files = filter_windows(filt, seq, x0, P0, t0, tmp, window, rows, innovations)
+        if smoothed:
+            smooth_windows(out, files)
+    return out
+
+
+def filter_windows(filt, seq: MeasurementSequence, x0, P0, t0: float, folder: str | Path,
+                   window: int = WINDOW, rows: np.ndarray | None = None,
+                   innovations: str = "full") -> tuple[FilterResult, list]:
+    """The forward pass of :func:`run_windowed` (its arguments), the windows' stores written
+    into the existing ``folder``; returns the result without smoothed states and the windows'
+    files for :func:`smooth_windows` (which reads nothing of ``seq``: a caller may release the
+    sequence in between)."""
+    folder = Path(folder)
     if window < 2:
         raise InputError(f"windowed filter: window must be >= 2 events, got {window}")
     if innovations not in ("full", "standardized"):
@@ -101,51 +118,48 @@ def run_windowed(filt, seq: MeasurementSequence, x0, P0, t0: float, smoothed: bo
     else:
         keep["std_innovation"] = np.empty((K, mmax))
     per_row = ("x", "variances")
-    with tempfile.TemporaryDirectory(prefix="tmmkit-windows-", dir=scratch) as tmp:
-        folder = Path(tmp)
-        files = []
-        x, P, t_prev = np.asarray(x0, float), np.asarray(P0, float), float(t0)
-        repairs = []
-        for i, a in enumerate(range(0, K, window)):
-            b = min(a + window, K)
-            res = filt.run(sub_sequence(seq, a, b), x, P, t_prev)
-            x, P, t_prev = res.x[-1].copy(), res.P[-1].copy(), float(res.t[-1])
-            repairs += [(k + a, what) for k, what in res.repairs]
-            f = {}
-            for name in _STORES:
-                f[name] = folder / f"{name}_{i}.npy"
-                np.save(f[name], getattr(res, name))
-            ra, rb = (a, b) if rows is None else np.searchsorted(rows, [a, b])
-            local = slice(None) if rows is None else rows[ra:rb] - a
-            files.append((a, b, ra, rb, local, f))
-            for name, arr in keep.items():
-                if name == "variances":
-                    arr[ra:rb] = _diag(res.P)[local]
-                elif name == "std_innovation":
-                    arr[a:b] = _standardized(res)
-                elif name in per_row:
-                    arr[ra:rb] = getattr(res, name)[local]
-                else:
-                    arr[a:b] = getattr(res, name)
-            template = res
-            del res
-        out = FilterResult(
-            t=seq.t.copy(), x=keep["x"], P=None, x_pred=None, P_pred=None, cross=None,
-            innovation=keep.get("innovation"), S=keep.get("S"), nis=keep["nis"],
-            status=keep["status"], kind=seq.kind.copy(), state_names=template.state_names,
-            angle_mask=template.angle_mask, repairs=repairs, extras=dict(template.extras),
-            variances=keep["variances"], P_last=P.copy(), rows=rows,
-            std_innovation=keep.get("std_innovation"),
-        )
-        out.extras["windows"] = len(files)
-        if smoothed:
-            _smooth_windows(out, files)
-    return out
+    files = []
+    x, P, t_prev = np.asarray(x0, float), np.asarray(P0, float), float(t0)
+    repairs = []
+    for i, a in enumerate(range(0, K, window)):
+        b = min(a + window, K)
+        res = filt.run(sub_sequence(seq, a, b), x, P, t_prev)
+        x, P, t_prev = res.x[-1].copy(), res.P[-1].copy(), float(res.t[-1])
+        repairs += [(k + a, what) for k, what in res.repairs]
+        f = {}
+        for name in _STORES:
+            f[name] = folder / f"{name}_{i}.npy"
+            np.save(f[name], getattr(res, name))
+        ra, rb = (a, b) if rows is None else np.searchsorted(rows, [a, b])
+        local = slice(None) if rows is None else rows[ra:rb] - a
+        files.append((a, b, ra, rb, local, f))
+        for name, arr in keep.items():
+            if name == "variances":
+                arr[ra:rb] = _diag(res.P)[local]
+            elif name == "std_innovation":
+                arr[a:b] = _standardized(res)
+            elif name in per_row:
+                arr[ra:rb] = getattr(res, name)[local]
+            else:
+                arr[a:b] = getattr(res, name)
+        template = res
+        del res
+    out = FilterResult(
+        t=seq.t.copy(), x=keep["x"], P=None, x_pred=None, P_pred=None, cross=None,
+        innovation=keep.get("innovation"), S=keep.get("S"), nis=keep["nis"],
+        status=keep["status"], kind=seq.kind.copy(), state_names=template.state_names,
+        angle_mask=template.angle_mask, repairs=repairs, extras=dict(template.extras),
+        variances=keep["variances"], P_last=P.copy(), rows=rows,
+        std_innovation=keep.get("std_innovation"),
+    )
+    out.extras["windows"] = len(files)
+    return out, files
 
 
-def _smooth_windows(res: FilterResult, files: list) -> None:
-    """The backward RTS pass over the windows' files (module docstring); fills ``x_smooth``,
-    ``variances_smooth`` and ``P_smooth_last`` of ``res`` (at its ``rows``)."""
+def smooth_windows(res: FilterResult, files: list) -> None:
+    """The backward RTS pass over the windows' files of :func:`filter_windows` (module
+    docstring); fills ``x_smooth``, ``variances_smooth`` and ``P_smooth_last`` of ``res`` (at
+    its ``rows``)."""
     xs = np.empty_like(res.x)
     var_s = np.empty_like(res.x)
     angle = np.flatnonzero(res.angle_mask)

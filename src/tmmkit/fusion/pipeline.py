@@ -17,6 +17,7 @@ interpolation error, no information lost); ``resample="cubic"`` (the thesis's ch
 from __future__ import annotations
 
 import math
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -27,7 +28,7 @@ from tmmkit import motion
 from tmmkit.errors import InputError, TmmkitError
 from tmmkit.filters import EKF, UKF, MeasurementSequence, smooth
 from tmmkit.filters.result import DOWNWEIGHTED, GATED, FilterResult
-from tmmkit.filters.windowed import run_windowed
+from tmmkit.filters.windowed import filter_windows, smooth_windows
 from tmmkit.fusion.batch import batch_from_config
 from tmmkit.fusion.calibration import OdometerCorrection, calibrate_by_dead_reckoning
 from tmmkit.fusion.config import (
@@ -634,16 +635,21 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None,
     if windowed:
         say(f"filtering{' and smoothing' if smoothing else ''} in windows of "
             f"{cfg.filter_window} events")
-        # the states of the trajectories' epochs only, the innovations standardised only:
-        # what the rest of the run reads (trajectory_from, nis_consistency)
-        res = run_windowed(make_filter(filter_cfg, m), seq, x0, P0, t0, smoothed=smoothing,
-                           window=cfg.filter_window,
-                           rows=np.flatnonzero(last_of_time(seq.t)),
-                           innovations="standardized")
+        with tempfile.TemporaryDirectory(prefix="tmmkit-windows-") as tmp:
+            # the states of the trajectories' epochs only, the innovations standardised only:
+            # what the rest of the run reads (trajectory_from, nis_consistency)
+            res, files = filter_windows(make_filter(filter_cfg, m), seq, x0, P0, t0, tmp,
+                                        window=cfg.filter_window,
+                                        rows=np.flatnonzero(last_of_time(seq.t)),
+                                        innovations="standardized")
+            consistency = nis_consistency(res, seq.models)
+            del seq  # the smoother reads the windows' files only (the day: 0.4 GB less)
+            if smoothing:
+                smooth_windows(res, files)
     else:
         res = make_filter(filter_cfg, m).run(seq, x0, P0, t0)
-    consistency = nis_consistency(res, seq.models)
-    del seq  # the result holds what the rest of the run reads (times, kinds, states)
+        consistency = nis_consistency(res, seq.models)
+        del seq  # the result holds what the rest of the run reads (times, kinds, states)
     notes = []
     if before_start:
         notes.append(
