@@ -97,3 +97,25 @@ def test_bad_rates_exit_2(capsys, tmp_path, opt, value):
     assert code == 2
     msg = [ln for ln in (out + err).splitlines() if ln.strip()]
     assert len(msg) == 1 and ("rate" in msg[0] or "tolerance" in msg[0]), msg
+
+
+def test_outputs_do_not_read_the_filter_result(run, tmp_path):
+    """``keep_result=False`` (what ``tmmkit fuse`` asks for) leaves every output the same: the
+    CSV, KML and GeoJSON byte for byte, metrics.json without its timings, the GeoPackage's
+    layers."""
+    kept = write_outputs(run, tmp_path / "kept")
+    released = run_fusion(run.config, keep_result=False)
+    assert released.result is None and run.result is not None
+    files = write_outputs(released, tmp_path / "released")
+    for kind in ("csv", "kml", "geojson"):
+        assert files[kind].read_bytes() == kept[kind].read_bytes()
+
+    def numbers(f):
+        doc = json.loads(f["metrics"].read_text())
+        for k in ("seconds", "stage_seconds", "stage_peak_rss_mb"):
+            doc["run"].pop(k)
+        return doc
+
+    assert numbers(files) == numbers(kept)
+    for layer in ("smoothed_points", "filtered_line", "gnss_points"):
+        assert _points(files["gpkg"], layer) == _points(kept["gpkg"], layer)

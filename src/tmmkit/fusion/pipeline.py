@@ -17,6 +17,7 @@ interpolation error, no information lost); ``resample="cubic"`` (the thesis's ch
 from __future__ import annotations
 
 import math
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -27,7 +28,7 @@ from tmmkit import motion
 from tmmkit.errors import InputError, TmmkitError
 from tmmkit.filters import EKF, UKF, MeasurementSequence, smooth
 from tmmkit.filters.result import DOWNWEIGHTED, GATED, FilterResult
-from tmmkit.filters.windowed import run_windowed
+from tmmkit.filters.windowed import filter_windows, smooth_windows
 from tmmkit.fusion.batch import batch_from_config
 from tmmkit.fusion.calibration import OdometerCorrection, calibrate_by_dead_reckoning
 from tmmkit.fusion.config import (
@@ -93,7 +94,7 @@ class FusionRun:
     solutions: dict[str, Trajectory]
     evaluation: Evaluation | None
     calibration: OdometerCorrection
-    result: FilterResult
+    result: FilterResult | None
     outages: np.ndarray
     outage_drift: dict | None = None
     info: dict = field(default_factory=dict)
@@ -466,14 +467,35 @@ def initial_state(
     return x0, P0, t0
 
 
+SAME_TIME = 1e-6
+"""[s] Events closer in time than this are one epoch of a trajectory (the last of them)."""
+
+
+def last_of_time(t: np.ndarray) -> np.ndarray:
+    """Mask of the events that are the last of their time stamp (``t`` increasing; events
+    within :data:`SAME_TIME` of the next are not): the epochs of a trajectory."""
+    return np.r_[np.diff(t) > SAME_TIME, True]
+
+
 def trajectory_from(
     res: FilterResult, m, frame: LocalFrame, smoothed: bool, name: str
 ) -> Trajectory:
-    """States at each distinct event time (the last event of that time) as a trajectory."""
-    X = res.x_smooth if smoothed else res.x
-    t = res.t
-    last = np.r_[np.diff(t) > 1e-6, True]
-    X, V, t = X[last], res.state_variances(smoothed)[last], t[last]
+    """States at each distinct event time (the last event of that time, :func:`last_of_time`)
+    as a trajectory; from a result that kept those events' states only (``res.rows``, the
+    windowed run) or every event's."""
+    X, V = (res.x_smooth if smoothed else res.x), res.state_variances(smoothed)
+    last = last_of_time(res.t)
+    t = res.t[last]
+    if res.rows is None:
+        X, V = X[last], V[last]
+    else:
+        idx = np.flatnonzero(last)
+        at = np.searchsorted(res.rows, idx)
+        if at.size and (at[-1] >= res.rows.size or np.any(res.rows[at] != idx)):
+            raise ValueError("trajectory_from: the result did not keep the states of the "
+                             "last event of every time stamp")
+        if not np.array_equal(at, np.arange(res.rows.size)):
+            X, V = X[at], V[at]
     c = m.to_common(X)
 
     def col(a: np.ndarray, j: int) -> np.ndarray:
@@ -524,8 +546,17 @@ def wants_tight(cfg: FusionConfig, inputs: FusionInputs) -> bool:
     return possible if cfg.tight is None else bool(cfg.tight)
 
 
-def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun:
-    """Run the whole pipeline of the module docstring for ``cfg``."""
+def run_fusion(cfg: FusionConfig, progress: Progress | None = None,
+               keep_result: bool = True) -> FusionRun:
+    """Run the whole pipeline of the module docstring for ``cfg``.
+
+    ``keep_result``: False drops the filter result (the run's ``result`` is None) once the
+    solutions and the run's facts (``info``) are taken from it, before the adjustments and the
+    evaluation: its per-event vectors (states and variances at every epoch, NIS, standardised
+    innovations, statuses: ~0.15 kB per event, 0.9 GB for the 8 h day's 6 million events) are
+    read by none of the outputs (:func:`tmmkit.fusion.outputs.write_outputs` and the command
+    line's summary read the solutions, the evaluation and ``info``). For a caller that only
+    writes the outputs (``tmmkit fuse``, ``tmmkit fuse batch``)."""
     t_start = time.perf_counter()
     stages: list[tuple[str, float]] = []
     peaks: list[float] = []
@@ -604,12 +635,21 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun
     if windowed:
         say(f"filtering{' and smoothing' if smoothing else ''} in windows of "
             f"{cfg.filter_window} events")
-        res = run_windowed(make_filter(filter_cfg, m), seq, x0, P0, t0, smoothed=smoothing,
-                           window=cfg.filter_window)
+        with tempfile.TemporaryDirectory(prefix="tmmkit-windows-") as tmp:
+            # the states of the trajectories' epochs only, the innovations standardised only:
+            # what the rest of the run reads (trajectory_from, nis_consistency)
+            res, files = filter_windows(make_filter(filter_cfg, m), seq, x0, P0, t0, tmp,
+                                        window=cfg.filter_window,
+                                        rows=np.flatnonzero(last_of_time(seq.t)),
+                                        innovations="standardized")
+            consistency = nis_consistency(res, seq.models)
+            del seq  # the smoother reads the windows' files only (the day: 0.4 GB less)
+            if smoothing:
+                smooth_windows(res, files)
     else:
         res = make_filter(filter_cfg, m).run(seq, x0, P0, t0)
-    consistency = nis_consistency(res, seq.models)
-    del seq  # the result holds what the rest of the run reads (times, kinds, states)
+        consistency = nis_consistency(res, seq.models)
+        del seq  # the result holds what the rest of the run reads (times, kinds, states)
     notes = []
     if before_start:
         notes.append(
@@ -625,6 +665,16 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun
     solutions["filtered"] = trajectory_from(res, m, inputs.frame, False, "filtered")
     if smoothing:
         solutions["smoothed"] = trajectory_from(res, m, inputs.frame, True, "smoothed")
+    facts = {
+        "n_events": int(res.t.size),
+        "filter_windows": res.extras.get("windows", 1),
+        "repairs": len(res.repairs),
+        "n_gated": int((res.status == GATED).sum()),
+        "n_downweighted": int((res.status == DOWNWEIGHTED).sum()),
+        "self_calibration": self_calibration_summary(res, m, smoothing, cal),
+    }
+    if not keep_result:
+        res = None
     n_epochs = {"batch": fixes.t.size,
                 "tight": 0 if inputs.epochs is None else inputs.epochs.t.size}
     adjust = {
@@ -686,16 +736,16 @@ def run_fusion(cfg: FusionConfig, progress: Progress | None = None) -> FusionRun
         "feeding": "every measurement at its own time"
         if cfg.resample == "none"
         else f"odometer resampled to the GNSS epochs ({cfg.resample})",
-        "n_events": int(res.t.size),
-        "filter_windows": res.extras.get("windows", 1),
-        "repairs": len(res.repairs),
+        "n_events": facts["n_events"],
+        "filter_windows": facts["filter_windows"],
+        "repairs": facts["repairs"],
         "calibration_estimate": None if estimated is None else estimated.to_dict(),
         "notes": notes,
-        "n_gated": int((res.status == GATED).sum()),
-        "n_downweighted": int((res.status == DOWNWEIGHTED).sum()),
+        "n_gated": facts["n_gated"],
+        "n_downweighted": facts["n_downweighted"],
         **{name: r.to_dict() if (r := adjusted.get(name)) else None for name in adjust},
         "skipped_before_start": before_start,
-        "self_calibration": self_calibration_summary(res, m, smoothing, cal),
+        "self_calibration": facts["self_calibration"],
         "noise_estimation": None if tuning is None else tuning.to_dict(),
         "consistency": consistency,
         "recommended": recommend_solution(solutions, whiteness_inflation(
