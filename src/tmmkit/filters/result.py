@@ -85,8 +85,9 @@ class FilterResult:
         divided by their own sigma, nu_i / sqrt(S_ii) [-] (NaN where padded or not updated)."""
         if self.std_innovation is not None:
             return self.std_innovation[sel, :m]
-        d = np.sqrt(np.diagonal(self.S[sel], axis1=1, axis2=2)[:, :m])
-        return self.innovation[sel, :m] / d
+        with np.errstate(invalid="ignore", divide="ignore"):
+            d = np.sqrt(np.diagonal(self.S[sel], axis1=1, axis2=2)[:, :m])
+            return self.innovation[sel, :m] / d
 
     @property
     def skipped(self) -> np.ndarray:

@@ -55,12 +55,6 @@ def _diag(P: np.ndarray) -> np.ndarray:
     return np.diagonal(P, axis1=1, axis2=2).copy()
 
 
-def _standardized(res: FilterResult) -> np.ndarray:
-    """nu_i / sqrt(S_ii) of every event of a run (NaN where padded or not updated)."""
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return res.innovation / np.sqrt(np.diagonal(res.S, axis1=1, axis2=2))
-
-
 def run_windowed(filt, seq: MeasurementSequence, x0, P0, t0: float, smoothed: bool = True,
                  window: int = WINDOW, scratch: str | Path | None = None,
                  rows: np.ndarray | None = None,
@@ -137,7 +131,7 @@ def filter_windows(filt, seq: MeasurementSequence, x0, P0, t0: float, folder: st
             if name == "variances":
                 arr[ra:rb] = _diag(res.P)[local]
             elif name == "std_innovation":
-                arr[a:b] = _standardized(res)
+                arr[a:b] = res.standardized_innovations()
             elif name in per_row:
                 arr[ra:rb] = getattr(res, name)[local]
             else:

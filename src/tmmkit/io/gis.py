@@ -134,7 +134,8 @@ def write_geopackage(path: str | os.PathLike[str], layers: dict[str, Trajectory]
         for name, tr in layers.items():
             for j, cols in enumerate(_chunks(tr, errors.get(name), GPKG_CHUNK)):
                 write(tmp, wkb_points(cols["lon"], cols["lat"]), list(cols.values()),
-                      list(cols.keys()), layer=f"{name}_points", driver="GPKG", geometry_type="Point", crs="EPSG:4326", append=j > 0)
+                      list(cols.keys()), layer=f"{name}_points", driver="GPKG",
+                      geometry_type="Point", crs="EPSG:4326", append=j > 0)
             line = _line_geometry(*_line_lonlat(tr))
             fields, data = _line_fields(name, tr, errors.get(name))
             write(tmp, shapely.to_wkb(np.array([line], dtype=object)), data, fields,
